@@ -1,0 +1,47 @@
+# SwarmScan — the two commands a newcomer needs:
+#   make demo   plan, fly, reconstruct, evaluate and report on the embedded simulator
+#   make test   lint and run the test suite
+# Both install what they need first: Debian packages for headless rendering, a virtualenv, the packages.
+
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
+DEMO_OUT ?= runs/demo
+DEMO_SCENARIO ?= small
+
+.PHONY: setup system-deps demo test lint bench clean
+
+system-deps:
+	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e '.[all]'
+	touch $@
+
+setup: system-deps $(VENV)/.installed
+
+demo: setup
+	$(BIN)/swarmscan demo --scenario $(DEMO_SCENARIO) --out $(DEMO_OUT)
+
+lint: setup
+	$(BIN)/ruff check src tests bench
+
+test: setup
+	$(BIN)/ruff check src tests bench
+	$(BIN)/python -m pytest -q
+
+bench: setup
+	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build src/*.egg-info

@@ -1,0 +1,1 @@
+"""Evaluation: trajectory metrics (evo formats), reconstruction metrics against the true mesh, coverage, reports."""

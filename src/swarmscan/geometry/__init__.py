@@ -1,0 +1,7 @@
+"""Core math: rigid poses, the camera model, boxes. Pure numpy; imports nothing else of SwarmScan."""
+
+from swarmscan.geometry.box import Box3
+from swarmscan.geometry.camera import CameraIntrinsics
+from swarmscan.geometry.se3 import Pose, R_world_cam_from_yaw_pitch, look_at
+
+__all__ = ["Box3", "CameraIntrinsics", "Pose", "R_world_cam_from_yaw_pitch", "look_at"]

@@ -1,0 +1,1 @@
+"""Simulator: textured virtual building, renderer, drone dynamics, emulated sensors, scenarios. Owns ground truth."""
