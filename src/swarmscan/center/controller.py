@@ -1,0 +1,139 @@
+"""Waypoint following on the *estimated* pose, as in the paper: the drone flies by visual odometry,
+so its true path deviates from the plan by the estimation error plus the control error.
+
+The follower turns the current waypoint into a velocity set-point in the yaw-aligned body frame
+(what every drone adapter accepts), a yaw rate and a gimbal pitch. On facade segments it keeps the
+distance D to the wall by shifting the target along the viewing direction by the measured error
+(the paper's "keep the desired distance ... using a distance approximation from the online map").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    """Tuning of the waypoint follower."""
+
+    speed_mps: float = 1.0
+    """Cruise speed along the path, m/s (the mission's speed)."""
+    reach_tolerance_m: float = 0.15
+    """A waypoint counts as reached within this distance of the estimated position, metres."""
+    slow_radius_m: float = 0.8
+    """Within this distance of a waypoint where the path turns sharply, the speed ramps down, metres."""
+    min_speed_mps: float = 0.15
+    """Speed floor while ramping down, m/s (so the follower never stalls)."""
+    yaw_gain_per_s: float = 1.5
+    """Proportional gain of the yaw loop, 1/s."""
+    max_yaw_rate_radps: float = np.radians(45.0)
+    """Largest commanded yaw rate, rad/s."""
+    distance_gain: float = 0.5
+    """Fraction of the measured wall-distance error applied to the target per update (low-pass)."""
+    max_distance_correction_m: float = 2.0
+    """Largest shift of the facade target along the viewing direction, metres."""
+
+
+@dataclass
+class Command:
+    """What the follower asks the drone to do now."""
+
+    v_flu_mps: np.ndarray
+    yaw_rate_radps: float
+    gimbal_pitch_rad: float
+    waypoint_index: int
+    done: bool
+
+
+def wrap_angle(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+def world_to_flu(v_world: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """Rotate a world velocity into the yaw-aligned body frame (x forward, y left, z up)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1], v_world[2]])
+
+
+class WaypointFollower:
+    """Follows a list of waypoints (positions (N, 3), yaw and pitch in radians, segment names)."""
+
+    def __init__(self, positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
+                 capture: np.ndarray, config: FollowerConfig):
+        self.positions = np.asarray(positions, float).copy()
+        self.yaw_rad = np.asarray(yaw_rad, float)
+        self.pitch_rad = np.asarray(pitch_rad, float)
+        self.segments = list(segments)
+        self.capture = np.asarray(capture, bool)
+        self.cfg = config
+        self.index = 0
+        self.distance_offset_m = 0.0  # current shift along the viewing direction (distance keeping)
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.positions)
+
+    @property
+    def segment(self) -> str:
+        return self.segments[min(self.index, len(self.segments) - 1)]
+
+    def target(self, i: int | None = None) -> np.ndarray:
+        i = self.index if i is None else i
+        p = self.positions[i].copy()
+        if self.segments[i] in ("front", "back"):
+            yaw = self.yaw_rad[i]
+            p[:2] += self.distance_offset_m * np.array([np.cos(yaw), np.sin(yaw)])
+        return p
+
+    def observe_wall_distance(self, measured_m: float | None, wanted_m: float) -> None:
+        """Feed a wall-distance measurement (metres along the view); positive error moves towards the wall."""
+        if measured_m is None or not np.isfinite(measured_m) or self.segment not in ("front", "back"):
+            return
+        # the measurement is from the current (estimated) pose, which already includes the current offset
+        err = measured_m - wanted_m
+        new = self.distance_offset_m + self.cfg.distance_gain * err
+        self.distance_offset_m = float(np.clip(new, -self.cfg.max_distance_correction_m,
+                                               self.cfg.max_distance_correction_m))
+
+    def _turn_ahead(self) -> bool:
+        """Whether the path turns sharply at the current waypoint (or ends there)."""
+        i = self.index
+        if i + 1 >= len(self.positions) or i == 0:
+            return True
+        a = self.positions[i] - self.positions[i - 1]
+        b = self.positions[i + 1] - self.positions[i]
+        na, nb = np.linalg.norm(a), np.linalg.norm(b)
+        if na < 1e-6 or nb < 1e-6:
+            return True
+        return float(np.dot(a, b) / (na * nb)) < np.cos(np.radians(30))
+
+    def update(self, p_world_est: np.ndarray, yaw_est_rad: float) -> tuple[Command, list[int]]:
+        """One control step. Returns the command and the indices of waypoints reached in this step."""
+        reached: list[int] = []
+        while not self.done and np.linalg.norm(self.target() - p_world_est) < self.cfg.reach_tolerance_m:
+            reached.append(self.index)
+            self.index += 1
+        if self.done:
+            return Command(np.zeros(3), 0.0, float(self.pitch_rad[-1]), self.index, True), reached
+        delta = self.target() - p_world_est
+        dist = float(np.linalg.norm(delta))
+        speed = self.cfg.speed_mps
+        if self._turn_ahead() and dist < self.cfg.slow_radius_m:
+            speed = max(self.cfg.min_speed_mps, speed * dist / self.cfg.slow_radius_m)
+        v_world = delta / max(dist, 1e-9) * min(speed, dist / 0.2)
+        yaw_err = wrap_angle(self.yaw_rad[self.index] - yaw_est_rad)
+        yaw_rate = float(np.clip(self.cfg.yaw_gain_per_s * yaw_err, -self.cfg.max_yaw_rate_radps,
+                                 self.cfg.max_yaw_rate_radps))
+        cmd = Command(world_to_flu(v_world, yaw_est_rad), yaw_rate, float(self.pitch_rad[self.index]),
+                      self.index, False)
+        return cmd, reached
+
+    def jump_to_segment(self, segment: str) -> None:
+        """Skip ahead to the first remaining waypoint of ``segment`` (e.g. 'return' on low battery)."""
+        for i in range(self.index, len(self.segments)):
+            if self.segments[i] == segment:
+                self.index = i
+                return
+        self.index = len(self.segments) - 1
