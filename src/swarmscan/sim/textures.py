@@ -142,13 +142,16 @@ def window_columns_m(width_m: float, spacing_m: float, window_width_m: float) ->
     return start + spacing_m * np.arange(n)
 
 
-def floor_bases_m(height_m: float, ground_floor_m: float, floor_m: float) -> np.ndarray:
-    """Heights (n,) above ground of the upper floors' bases (the ground floor is drawn separately)."""
+def floor_bases_m(height_m: float, ground_floor_m: float, floor_m: float, top_needed_m: float = 2.6) -> np.ndarray:
+    """Heights (n,) above ground of the upper floors' bases (the ground floor is drawn separately).
+
+    A floor counts when its windows fit below the wall top: ``top_needed_m`` (sill + window + lintel).
+    """
     if floor_m <= 0:
         return np.zeros(0)
     bases = []
     z = ground_floor_m
-    while z + floor_m <= height_m + 1e-6:
+    while z + min(floor_m, top_needed_m) <= height_m + 1e-6:
         bases.append(z)
         z += floor_m
     return np.asarray(bases)
@@ -226,7 +229,7 @@ def _bricks(rng, x, z, base_rgb, var=0.13, period_x_bricks: int | None = None,
     nb = int(bi.max()) + 2 if period_x_bricks is None else period_x_bricks
     base = np.asarray(base_rgb, np.float32)
     lum = rng.normal(1.0, var, (nc, nb, 1)).astype(np.float32)
-    hue = rng.normal(0.0, 0.04, (nc, nb, 3)).astype(np.float32)
+    hue = rng.normal(0.0, 0.015, (nc, nb, 3)).astype(np.float32)
     burnt = rng.random((nc, nb, 1)) < 0.06
     lum = np.where(burnt, lum * 0.6, lum)
     table = np.clip(base[None, None, :] * lum + hue, 0.02, 1.0)
@@ -325,7 +328,7 @@ def _weathering(rng, img, x, z, tpm, windows: list[tuple[float, float, float]], 
     h, w = img.shape[:2]
     col = np.clip(_smooth_noise(rng, 1, w, max(2.0, 0.3 * tpm))[0] * 1.4 + 0.3, 0, None) ** 2
     col = col + 0.5 * np.clip(_smooth_noise(rng, 1, w, max(2.0, 0.05 * tpm))[0], 0, None)
-    dirt = np.exp(-z / rng.uniform(0.8, 2.0))[:, None] * col[None, :] * 0.8
+    dirt = np.exp(-z / rng.uniform(0.6, 1.5))[:, None] * col[None, :] * 0.5
     for cx, zsill, ww in windows:
         c0, c1 = np.searchsorted(x, cx - ww / 2), np.searchsorted(x, cx + ww / 2)
         r0 = np.searchsorted(z, zsill)
@@ -333,7 +336,7 @@ def _weathering(rng, img, x, z, tpm, windows: list[tuple[float, float, float]], 
             continue
         d = z[r0:] - zsill
         streak = np.clip(_smooth_noise(rng, 1, c1 - c0, max(2.0, 0.04 * tpm))[0] + 0.2, 0, None)
-        dirt[r0:, c0:c1] += np.exp(-d / rng.uniform(0.5, 1.5))[:, None] * streak[None, :] * 0.7
+        dirt[r0:, c0:c1] += np.exp(-d / rng.uniform(0.4, 1.2))[:, None] * streak[None, :] * 0.5
     zb = z[-1] - z
     dirt += (np.exp(-zb / 0.4)[:, None] * (0.5 + 0.5 * np.abs(_smooth_noise(rng, h, w, max(2.0, 0.1 * tpm)))))
     blotch = _fractal(rng, h, w, [2.0 * tpm, 0.5 * tpm], [0.6, 0.4])
@@ -386,7 +389,7 @@ def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
                 sh = max(0.5, gf_m - 0.45 - 0.6)
                 _draw_window(img, rng, x, z, cx, top, min(spacing - 0.4, ww * 1.5), sh, frame, tpm, shop=True)
     # Upper floors.
-    for zb in floor_bases_m(wall_h, gf_m, floor_m):
+    for zb in floor_bases_m(wall_h, gf_m, floor_m, sill_m + wh + 0.2):
         ztop_world = zb + sill_m + wh
         ztop = wall_h - ztop_world - zoff
         for cx in cols:

@@ -36,7 +36,7 @@ class WorldConfig:
     """Seed of every random choice (textures, neighbours); the same seed gives the same world."""
     floor_height_m: float = 3.0
     """Height of one upper floor, metres."""
-    ground_floor_height_m: float = 3.5
+    ground_floor_height_m: float = 3.2
     """Height of the distinct ground floor (stone, shop windows, door), metres; 0 for none."""
     window_width_m: float = 1.2
     """Window width, metres."""
@@ -391,7 +391,8 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
     # Balconies on the front's upper floors: a slab and a railing panel with two side panels.
     if cfg.balconies and len(cols) and cfg.balcony_depth_m > 0:
         bw, bd = cfg.balcony_width_m, cfg.balcony_depth_m
-        for fi, zb in enumerate(tx.floor_bases_m(Z, cfg.ground_floor_height_m, cfg.floor_height_m)):
+        for fi, zb in enumerate(tx.floor_bases_m(Z, cfg.ground_floor_height_m, cfg.floor_height_m,
+                                                          cfg.window_sill_m + cfg.window_height_m + 0.2)):
             for ci, cx in enumerate(cols):
                 if (ci + fi) % max(1, cfg.balcony_every):
                     continue

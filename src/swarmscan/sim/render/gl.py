@@ -1,0 +1,220 @@
+"""OpenGL renderer: moderngl on a standalone EGL context (Mesa llvmpipe works, no GPU or display needed).
+
+Exact pinhole projection from the intrinsics (principal point included), an exact float z-depth pass
+written by the fragment shader (perspective-correct interpolation of camera-frame z), mipmapped and
+anisotropically filtered textures (without mipmaps bricks alias into moire and false corners), a sky
+gradient and one directional light. The context, the textures and the per-size framebuffers are made
+once and kept, so one instance serves many drones and cameras rendering one after another.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from swarmscan.errors import DependencyMissingError, RenderError
+from swarmscan.geometry import CameraIntrinsics, Pose
+from swarmscan.sim.render import base
+
+log = logging.getLogger(__name__)
+
+DEBIAN_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
+
+_VERTEX = """
+#version 330
+uniform mat4 T_cam_world;
+uniform mat4 P;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec2 in_uv;
+out vec2 v_uv;
+out vec3 v_normal;
+out float v_zcam;
+void main() {
+    vec4 pc = T_cam_world * vec4(in_pos, 1.0);
+    v_uv = in_uv;
+    v_normal = in_normal;
+    v_zcam = pc.z;
+    gl_Position = P * pc;
+}
+"""
+
+_FRAGMENT = """
+#version 330
+uniform sampler2D tex;
+uniform vec3 sun_dir;
+uniform float ambient;
+uniform float diffuse;
+in vec2 v_uv;
+in vec3 v_normal;
+in float v_zcam;
+layout(location = 0) out vec4 out_rgb;
+layout(location = 1) out float out_depth;
+void main() {
+    vec3 albedo = texture(tex, v_uv).rgb;
+    float light = ambient + diffuse * max(dot(normalize(v_normal), sun_dir), 0.0);
+    out_rgb = vec4(min(albedo * light, vec3(1.0)), 1.0);
+    out_depth = v_zcam;
+}
+"""
+
+_SKY_VERTEX = """
+#version 330
+in vec2 in_xy;
+void main() { gl_Position = vec4(in_xy, 0.0, 1.0); }
+"""
+
+_SKY_FRAGMENT = """
+#version 330
+uniform mat3 R_world_cam;
+uniform vec4 fxfycxcy;
+uniform vec3 horizon;
+uniform vec3 zenith;
+uniform vec3 below;
+layout(location = 0) out vec4 out_rgb;
+layout(location = 1) out float out_depth;
+void main() {
+    vec2 uv = gl_FragCoord.xy - vec2(0.5);
+    vec3 d_cam = vec3((uv.x - fxfycxcy.z) / fxfycxcy.x, (uv.y - fxfycxcy.w) / fxfycxcy.y, 1.0);
+    vec3 d = normalize(R_world_cam * d_cam);
+    vec3 c;
+    if (d.z >= 0.0) {
+        c = horizon + (zenith - horizon) * pow(clamp(d.z, 0.0, 1.0), 0.6);
+    } else {
+        c = horizon + (below - horizon) * clamp(-d.z * 4.0, 0.0, 1.0);
+    }
+    out_rgb = vec4(c, 1.0);
+    out_depth = 0.0;
+}
+"""
+
+
+def create_egl_context():
+    """A standalone moderngl context on EGL, or an error naming what to install."""
+    try:
+        import moderngl
+    except ImportError as exc:
+        raise DependencyMissingError(
+            f"moderngl is not installed ({exc}); install the render extra: pip install 'swarmscan[render]'") from exc
+    try:
+        return moderngl.create_standalone_context(backend="egl", require=330)
+    except Exception as exc:  # glcontext raises plain Exceptions with the loader's message
+        msg = str(exc)
+        hint = ""
+        if "libEGL" in msg or "libGL" in msg or "cannot open" in msg.lower() or "egl" in msg.lower():
+            hint = f"; install the Debian packages {DEBIAN_PACKAGES} (sudo apt-get install {DEBIAN_PACKAGES})"
+        raise RenderError(f"cannot create an EGL OpenGL context: {msg}{hint}") from exc
+
+
+class GLRenderer:
+    """Rasterises a :class:`~swarmscan.sim.world.World` with moderngl; see the module docstring."""
+
+    name = "gl"
+
+    def __init__(self, world, ctx=None, anisotropy: float = 16.0) -> None:
+        import moderngl
+
+        t0 = time.perf_counter()
+        self.world = world
+        self.ctx = ctx if ctx is not None else create_egl_context()
+        self._own_ctx = ctx is None
+        self.gl_renderer = self.ctx.info.get("GL_RENDERER", "?")
+        self.prog = self.ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
+        self.sky_prog = self.ctx.program(vertex_shader=_SKY_VERTEX, fragment_shader=_SKY_FRAGMENT)
+        tri = np.array([-1.0, -1.0, 3.0, -1.0, -1.0, 3.0], np.float32)
+        self._sky_vbo = self.ctx.buffer(tri.tobytes())
+        self.sky_vao = self.ctx.vertex_array(self.sky_prog, [(self._sky_vbo, "2f", "in_xy")])
+        self.prog["sun_dir"].value = tuple(float(v) for v in world.sun_dir_world)
+        self.prog["ambient"].value = base.AMBIENT
+        self.prog["diffuse"].value = base.DIFFUSE
+        self.sky_prog["horizon"].value = base.SKY_HORIZON_RGB
+        self.sky_prog["zenith"].value = base.SKY_ZENITH_RGB
+        self.sky_prog["below"].value = base.SKY_BELOW_RGB
+        max_aniso = float(getattr(self.ctx, "max_anisotropy", 1.0) or 1.0)
+        self._textures = {}
+        self._batches = []  # (texture, vao, buffer)
+        groups: dict[str, list] = {}
+        for p in world.parts:
+            groups.setdefault(p.texture, []).append(p)
+        for key, parts in groups.items():
+            spec = world.texture_specs[key]
+            img = world.texture_image(key)
+            tex = self.ctx.texture((img.shape[1], img.shape[0]), 3, np.ascontiguousarray(img).tobytes(), alignment=1)
+            tex.build_mipmaps()
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            tex.anisotropy = min(anisotropy, max_aniso)
+            tex.repeat_x = spec.tiled
+            tex.repeat_y = spec.tiled
+            self._textures[key] = tex
+            data = []
+            for p in parts:
+                tri_idx = p.faces.reshape(-1)
+                data.append(np.concatenate([p.vertices[tri_idx].astype(np.float32), p.normals[tri_idx],
+                                            p.uv[tri_idx]], axis=1))
+            arr = np.ascontiguousarray(np.concatenate(data).astype(np.float32))
+            vbo = self.ctx.buffer(arr.tobytes())
+            vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")])
+            self._batches.append((tex, vao, vbo))
+        self._fbos: dict[tuple[int, int], object] = {}
+        log.info("GL renderer ready (%s): %d textures, %d draw batches in %.2f s", self.gl_renderer,
+                 len(self._textures), len(self._batches), time.perf_counter() - t0)
+
+    def _fbo(self, w: int, h: int):
+        fbo = self._fbos.get((w, h))
+        if fbo is None:
+            color = self.ctx.renderbuffer((w, h), 4)
+            depth_out = self.ctx.renderbuffer((w, h), 1, dtype="f4")
+            zbuf = self.ctx.depth_renderbuffer((w, h))
+            fbo = self.ctx.framebuffer(color_attachments=[color, depth_out], depth_attachment=zbuf)
+            self._fbos[(w, h)] = fbo
+        return fbo
+
+    def render(self, T_world_cam: Pose, intrinsics: CameraIntrinsics) -> base.RenderResult:
+        import moderngl
+
+        W, H = intrinsics.width, intrinsics.height
+        fbo = self._fbo(W, H)
+        fbo.use()
+        self.ctx.viewport = (0, 0, W, H)
+        T_cam_world = T_world_cam.inverse().matrix
+        P = base.gl_projection(intrinsics)
+        # Sky first, without depth test; then the scene over it.
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.sky_prog["R_world_cam"].write(np.ascontiguousarray(T_world_cam.R.T, dtype=np.float32).tobytes())
+        self.sky_prog["fxfycxcy"].value = (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
+        fbo.clear(depth=1.0)
+        self.sky_vao.render(moderngl.TRIANGLES)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        # GL matrices are column-major: write the transposes.
+        self.prog["T_cam_world"].write(np.ascontiguousarray(T_cam_world.T, dtype=np.float32).tobytes())
+        self.prog["P"].write(np.ascontiguousarray(P.T, dtype=np.float32).tobytes())
+        for tex, vao, _ in self._batches:
+            tex.use(0)
+            vao.render(moderngl.TRIANGLES)
+        rgba = np.frombuffer(fbo.read(components=4, attachment=0, alignment=1), np.uint8).reshape(H, W, 4)
+        depth = np.frombuffer(fbo.read(components=1, attachment=1, dtype="f4", alignment=1), np.float32)
+        depth = depth.reshape(H, W).copy()
+        depth[depth <= 0.0] = np.inf
+        return base.RenderResult(np.ascontiguousarray(rgba[:, :, :3]), depth)
+
+    def close(self) -> None:
+        for fbo in self._fbos.values():
+            fbo.release()
+        self._fbos.clear()
+        for _tex, vao, vbo in self._batches:
+            vao.release()
+            vbo.release()
+        for tex in self._textures.values():
+            tex.release()
+        self._batches.clear()
+        self._textures.clear()
+        if self._own_ctx:
+            self.ctx.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
