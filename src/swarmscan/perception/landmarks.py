@@ -1,0 +1,113 @@
+"""Landmarks of one drone: triangulated 3D points with a colour and an image patch for re-finding them later.
+
+The localizer triangulates FAST tracks between keyframes into landmarks, tracks against them (PnP) while they are
+in view, and — the part that keeps drift bounded — re-finds them by patch matching when the drone comes back
+over them, e.g. on the next snake row (~40 % overlap) or on the way back to the start.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from swarmscan.geometry import CameraIntrinsics, Pose
+
+
+def projection_matrix(intrinsics: CameraIntrinsics, T_world_cam: Pose) -> np.ndarray:
+    """3x4 projection ``K [R_cam_world | t_cam_world]``."""
+    T_cw = T_world_cam.inverse()
+    return intrinsics.K @ np.hstack([T_cw.R, T_cw.t[:, None]])
+
+
+def triangulate(intrinsics: CameraIntrinsics, T_world_a: Pose, T_world_b: Pose, px_a: np.ndarray,
+                px_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Triangulate pixel pairs (N, 2) seen from two camera poses.
+
+    Returns world points (N, 3), the inverse depth in view b (N,) (stable for far points: about 0 at infinity),
+    the parallax angle (N,) in radians, and the larger of the two reprojection errors (N,) in pixels.
+    """
+    n = len(px_a)
+    if n == 0:
+        z = np.zeros(0)
+        return np.zeros((0, 3)), z, z, z
+    Pa = projection_matrix(intrinsics, T_world_a)
+    Pb = projection_matrix(intrinsics, T_world_b)
+    Xh = cv2.triangulatePoints(Pa, Pb, np.asarray(px_a, np.float64).T, np.asarray(px_b, np.float64).T)
+    Xh = Xh / np.linalg.norm(Xh, axis=0, keepdims=True)
+    w = Xh[3]
+    T_bw = T_world_b.inverse()
+    z_b_h = T_bw.R[2] @ Xh[:3] + T_bw.t[2] * w
+    inv_depth_b = np.where(np.abs(z_b_h) > 1e-12, w / np.where(np.abs(z_b_h) > 1e-12, z_b_h, 1.0), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        X = (Xh[:3] / w).T
+    ra = X - T_world_a.t
+    rb = X - T_world_b.t
+    cosang = np.sum(ra * rb, axis=1) / np.maximum(np.linalg.norm(ra, axis=1) * np.linalg.norm(rb, axis=1), 1e-12)
+    parallax = np.arccos(np.clip(cosang, -1.0, 1.0))
+    err = np.zeros(n)
+    for P, px in ((Pa, px_a), (Pb, px_b)):
+        xh = (P @ np.vstack([X.T, np.ones(n)])).T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = xh[:, :2] / xh[:, 2:3]
+            e = np.linalg.norm(uv - px, axis=1)
+            e = np.where(xh[:, 2] > 0, e, np.inf)
+        err = np.maximum(err, np.nan_to_num(e, nan=np.inf))
+    return X, inv_depth_b, parallax, err
+
+
+def extract_patches(gray: np.ndarray, px: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """Square patches (N, 2h+1, 2h+1) uint8 around pixels (N, 2), and a mask of those fully inside."""
+    h, w = gray.shape[:2]
+    c = np.round(np.asarray(px)).astype(int).reshape(-1, 2)
+    ok = (c[:, 0] >= half) & (c[:, 0] < w - half) & (c[:, 1] >= half) & (c[:, 1] < h - half)
+    size = 2 * half + 1
+    out = np.zeros((len(c), size, size), np.uint8)
+    for i in np.flatnonzero(ok):
+        x, y = c[i]
+        out[i] = gray[y - half:y + half + 1, x - half:x + half + 1]
+    return out, ok
+
+
+class LandmarkStore:
+    """Growable arrays of one drone's landmarks (ids are indices)."""
+
+    def __init__(self, patch_half_px: int = 7) -> None:
+        self.patch_half_px = patch_half_px
+        s = 2 * patch_half_px + 1
+        cap = 4096
+        self.xyz = np.zeros((cap, 3))
+        self.rgb = np.zeros((cap, 3), np.uint8)
+        self.patch = np.zeros((cap, s, s), np.uint8)
+        self.view_dir = np.zeros((cap, 3))
+        """Unit direction from the creating camera to the point, world frame."""
+        self.created_s = np.zeros(cap)
+        self.n = 0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _grow(self, need: int) -> None:
+        cap = self.xyz.shape[0]
+        if need <= cap:
+            return
+        new = max(need, 2 * cap)
+        for name in ("xyz", "rgb", "patch", "view_dir", "created_s"):
+            a = getattr(self, name)
+            b = np.zeros((new,) + a.shape[1:], a.dtype)
+            b[:cap] = a
+            setattr(self, name, b)
+
+    def add(self, xyz: np.ndarray, rgb: np.ndarray, patches: np.ndarray, cam_center: np.ndarray,
+            t_s: float) -> np.ndarray:
+        """Append landmarks; returns their ids (M,)."""
+        m = len(xyz)
+        self._grow(self.n + m)
+        ids = np.arange(self.n, self.n + m)
+        self.xyz[ids] = xyz
+        self.rgb[ids] = rgb
+        self.patch[ids] = patches
+        d = xyz - cam_center
+        self.view_dir[ids] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        self.created_s[ids] = t_s
+        self.n += m
+        return ids

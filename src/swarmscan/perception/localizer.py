@@ -1,0 +1,410 @@
+"""Per-drone localization: visual odometry + Kalman filter + tracking against the drone's own map.
+
+Inputs are only what a drone sends (:class:`CameraFrame`, :class:`Telemetry`), the configuration and the planned,
+hand-placed start pose. How the pieces combine:
+
+* **Rotation** — the IMU attitude (yaw drifts: a bias is estimated online) and the gimbal pitch give a
+  prediction; whenever the camera sees enough landmarks, PnP gives the rotation and re-estimates the yaw bias.
+* **Translation** — the paper's constant-velocity Kalman filter (section 3.2) integrates the optical-flow
+  velocity rotated to world and observes the barometric height; the metric position from PnP against the
+  landmarks is fused in as a position observation (gated).
+* **Map** — at keyframes, tracks are triangulated into landmarks from the filtered poses (their scale comes from
+  the telemetry); landmarks that left the view are searched again by patch matching when the drone comes back
+  over them (the next snake row overlaps the previous one), and a pose from those older landmarks alone pulls
+  the estimate back onto the map — the mechanism that keeps drift bounded.
+* **Loss** — if VO loses its tracks, the filter coasts on telemetry until landmarks are re-found or new ones
+  triangulated.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from swarmscan.drones.messages import CameraFrame, Telemetry
+from swarmscan.errors import ConfigError, InputDataError
+from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch
+from swarmscan.perception.features import to_gray
+from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
+from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
+from swarmscan.perception.vo import VisualOdometry, VOConfig
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """How VO, IMU, telemetry and the map are fused."""
+
+    vo: VOConfig = field(default_factory=VOConfig)
+    """Visual odometry front-end."""
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    """Constant-velocity filter noise."""
+    pnp_min_points: int = 12
+    """Fewer landmarks in view than this: no PnP, the filter coasts on telemetry."""
+    pnp_reprojection_px: float = 2.0
+    """PnP RANSAC inlier threshold, pixels."""
+    pnp_position_std_m: float = 0.02
+    """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
+    pnp_max_rotation_jump_rad: float = np.radians(8.0)
+    """A PnP rotation farther than this from the IMU prediction is rejected."""
+    yaw_bias_gain: float = 0.1
+    """Per-PnP low-pass gain of the IMU yaw-bias estimate."""
+    min_parallax_rad: float = np.radians(1.5)
+    """Tracks triangulated with less parallax than this do not become landmarks."""
+    max_triangulation_error_px: float = 1.5
+    """Largest reprojection error of a new landmark in either keyframe, pixels."""
+    max_landmark_depth_m: float = 30.0
+    """Landmarks farther than this from the camera are not kept (poorly conditioned)."""
+    patch_half_px: int = 7
+    """Half size of the patch stored with each landmark for re-finding it, pixels."""
+    refind_radius_px: int = 24
+    """Search radius around a landmark's predicted pixel when re-finding it, pixels."""
+    refind_min_score: float = 0.85
+    """Normalised cross-correlation a re-found patch must reach."""
+    refind_max_candidates: int = 250
+    """At most this many old landmarks are searched per keyframe."""
+    refind_min_age_s: float = 4.0
+    """Only landmarks created at least this long ago count as the older map to re-find."""
+    anchor_min_points: int = 12
+    """Re-found older landmarks needed to pull the pose back onto the older map."""
+    anchor_position_std_m: float = 0.01
+    """Standard deviation of a pose from re-found older landmarks, metres."""
+    height_rebase_after: int = 15
+    """After this many consecutive gated-out height samples (e.g. flying over the roof edge), the height
+    reference is re-based to the current estimate."""
+    use_height: bool = True
+    """Fuse the barometric / time-of-flight height."""
+
+    def __post_init__(self) -> None:
+        if self.pnp_min_points < 6:
+            raise ConfigError(f"pnp_min_points must be >= 6, got {self.pnp_min_points}")
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """The localizer's answer for one frame."""
+
+    drone_id: str
+    """Drone the frame came from."""
+    seq: int
+    """Frame sequence number."""
+    t_s: float
+    """Frame time, seconds."""
+    T_world_cam: Pose
+    """Estimated camera pose in the world."""
+    velocity_world_mps: np.ndarray
+    """(3,) filtered velocity in the world frame, m/s."""
+    position_cov_m2: np.ndarray
+    """(3, 3) position covariance of the filter, m^2."""
+    status: str
+    """'init' (first frame), 'map' (PnP on landmarks), 'vo' (tracking, no PnP: telemetry + IMU), 'lost'."""
+    n_tracked: int
+    """Feature tracks alive in this frame."""
+    n_pnp_inliers: int
+    """Landmarks that supported the PnP pose (0 if none)."""
+    is_keyframe: bool
+    """The frame was a keyframe."""
+    n_refound: int = 0
+    """Older landmarks re-found in this frame (keyframes only)."""
+    new_points_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(N, 3) landmarks triangulated in this frame — what the center adds to the online map."""
+    new_points_rgb: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.uint8))
+    """(N, 3) their colours."""
+    visible_points_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(M, 3) landmarks tracked in this frame (for the wall distance and the edges)."""
+    visible_points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(M, 2) their pixels in this frame."""
+    track_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(K, 2) pixels of tracks triangulated at this keyframe (landmarks or not), for edge detection."""
+    track_inv_depth: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(K,) their inverse depth in this camera, 1/m (about 0 for far background)."""
+
+    @property
+    def position_world(self) -> np.ndarray:
+        return self.T_world_cam.t
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.T_world_cam.yaw_pitch_roll()[0]
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+def _rot_angle(R: np.ndarray) -> float:
+    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+class DroneLocalizer:
+    """Localizes one drone from its camera frames and telemetry, starting at the planned start pose."""
+
+    def __init__(self, intrinsics: CameraIntrinsics, T_world_cam_start: Pose, config: LocalizerConfig | None = None):
+        self.intrinsics = intrinsics
+        self.config = config or LocalizerConfig()
+        self.vo = VisualOdometry(intrinsics, self.config.vo)
+        self.kf = ConstantVelocityKF(T_world_cam_start.t, self.config.kalman)
+        self.landmarks = LandmarkStore(self.config.patch_half_px)
+        self.R_world_cam = T_world_cam_start.R.copy()
+        self._yaw0 = T_world_cam_start.yaw_pitch_roll()[0]
+        self._yaw_bias: float | None = None  # IMU yaw minus camera yaw, set from the first telemetry
+        self._height_offset_m: float | None = None  # world z minus reported height
+        self._height_rejects = 0
+        self._t_s: float | None = None
+        self._last_att: np.ndarray | None = None
+        self._kf_pose: Pose | None = None
+        self._gimbal_pitch = T_world_cam_start.yaw_pitch_roll()[1]
+        self.n_frames = 0
+
+    # ----------------------------------------------------------------- telemetry -> filter
+    def _yaw_est(self, att: np.ndarray) -> float:
+        return _wrap(float(att[2]) - (self._yaw_bias or 0.0))
+
+    def _apply_telemetry(self, telemetry: list[Telemetry]) -> None:
+        for tm in sorted(telemetry, key=lambda m: m.t_s):
+            att = np.asarray(tm.attitude_rpy_rad, float)
+            if self._yaw_bias is None:
+                self._yaw_bias = _wrap(float(att[2]) - self._yaw0)
+            if self._t_s is None:
+                self._t_s = tm.t_s
+            if tm.t_s > self._t_s:
+                self.kf.predict(tm.t_s - self._t_s)
+                self._t_s = tm.t_s
+            self._last_att = att
+            yaw = self._yaw_est(att)
+            c, s = np.cos(yaw), np.sin(yaw)
+            v = np.asarray(tm.velocity_flu_mps, float)
+            v_world = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+            if np.all(np.isfinite(v_world)):
+                self.kf.update_velocity(v_world)
+            if self.config.use_height and np.isfinite(tm.height_m):
+                if self._height_offset_m is None:
+                    self._height_offset_m = float(self.kf.x[2] - tm.height_m)
+                if self.kf.update_height(tm.height_m + self._height_offset_m):
+                    self._height_rejects = 0
+                else:
+                    self._height_rejects += 1
+                    if self._height_rejects >= self.config.height_rebase_after:
+                        logger.info("height reference re-based (terrain under the drone changed?)")
+                        self._height_offset_m = float(self.kf.x[2] - tm.height_m)
+                        self._height_rejects = 0
+
+    def _predicted_rotation(self, frame: CameraFrame) -> np.ndarray:
+        if self._last_att is None:
+            return self.R_world_cam
+        return R_world_cam_from_yaw_pitch(self._yaw_est(self._last_att), float(frame.gimbal_pitch_rad))
+
+    # ----------------------------------------------------------------- PnP
+    def _pnp(self, obj: np.ndarray, img: np.ndarray, R_guess: np.ndarray, p_guess: np.ndarray,
+             ransac: bool = True) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+        """Camera pose from 3D-2D matches: (ok, R_world_cam, camera centre, inlier mask)."""
+        n = len(obj)
+        none = (False, R_guess, p_guess, np.zeros(n, bool))
+        if n < self.config.pnp_min_points:
+            return none
+        K = self.intrinsics.K
+        R_cw = R_guess.T
+        rvec0, _ = cv2.Rodrigues(R_cw)
+        tvec0 = (-R_cw @ p_guess).reshape(3, 1)
+        obj64 = np.ascontiguousarray(obj, np.float64).reshape(-1, 1, 3)
+        img64 = np.ascontiguousarray(img, np.float64).reshape(-1, 1, 2)
+        if ransac:
+            ok, rvec, tvec, inl = cv2.solvePnPRansac(
+                obj64, img64, K, None, rvec0.copy(), tvec0.copy(), useExtrinsicGuess=True, iterationsCount=60,
+                reprojectionError=self.config.pnp_reprojection_px, confidence=0.99, flags=cv2.SOLVEPNP_ITERATIVE)
+            if not ok or inl is None or len(inl) < self.config.pnp_min_points:
+                return none
+            mask = np.zeros(n, bool)
+            mask[inl.ravel()] = True
+        else:
+            rvec, tvec, mask = rvec0.copy(), tvec0.copy(), np.ones(n, bool)
+        rvec, tvec = cv2.solvePnPRefineLM(obj64[mask], img64[mask], K, None, rvec, tvec)
+        proj, _ = cv2.projectPoints(obj64, rvec, tvec, K, None)
+        err = np.linalg.norm(proj.reshape(-1, 2) - img64.reshape(-1, 2), axis=1)
+        mask = err < self.config.pnp_reprojection_px
+        if np.count_nonzero(mask) < self.config.pnp_min_points:
+            return none
+        R_cw, _ = cv2.Rodrigues(rvec)
+        R_wc = R_cw.T
+        if _rot_angle(R_wc.T @ R_guess) > self.config.pnp_max_rotation_jump_rad:
+            logger.debug("PnP rotation jump rejected")
+            return none
+        return True, R_wc, (-R_wc @ tvec.ravel()), mask
+
+    def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float) -> None:
+        self.R_world_cam = R_wc
+        if self._last_att is not None:
+            yaw_cam = float(np.arctan2(R_wc[1, 2], R_wc[0, 2])) if np.hypot(R_wc[0, 2], R_wc[1, 2]) > 0.3 else None
+            if yaw_cam is not None:
+                meas = _wrap(float(self._last_att[2]) - yaw_cam)
+                b = self._yaw_bias or 0.0
+                self._yaw_bias = _wrap(b + self.config.yaw_bias_gain * _wrap(meas - b))
+        self.kf.update_position(c_world, np.eye(3) * std_m ** 2)
+
+    # ----------------------------------------------------------------- re-finding the older map
+    def _refind(self, gray: np.ndarray, T_world_cam: Pose, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Search older landmarks not currently tracked; returns their ids (M,) and found pixels (M, 2)."""
+        c = self.config
+        lm = self.landmarks
+        if lm.n == 0:
+            return np.zeros(0, np.int64), np.zeros((0, 2))
+        tracked = set(self.vo.tracks.landmark[self.vo.tracks.landmark >= 0].tolist())
+        ids = np.flatnonzero(lm.created_s[:lm.n] <= t_s - c.refind_min_age_s)
+        if ids.size == 0:
+            return np.zeros(0, np.int64), np.zeros((0, 2))
+        ids = np.array([i for i in ids if i not in tracked], np.int64)
+        if ids.size == 0:
+            return ids, np.zeros((0, 2))
+        T_cw = T_world_cam.inverse()
+        p_cam = T_cw.apply(lm.xyz[ids])
+        uv, z = self.intrinsics.project(p_cam)
+        margin = c.patch_half_px + c.refind_radius_px + 1
+        w, h = self.intrinsics.width, self.intrinsics.height
+        d = lm.xyz[ids] - T_world_cam.t
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        similar_view = np.sum(d * lm.view_dir[ids], axis=1) > np.cos(np.radians(25.0))
+        ok = ((z > 0.3) & (uv[:, 0] >= margin) & (uv[:, 0] < w - margin) & (uv[:, 1] >= margin)
+              & (uv[:, 1] < h - margin) & similar_view)
+        ids, uv = ids[ok], uv[ok]
+        if ids.size == 0:
+            return ids, np.zeros((0, 2))
+        # spread the candidates over the image: one per 16-px cell, oldest first
+        cell = (uv[:, 0] // 16).astype(int) * 1000 + (uv[:, 1] // 16).astype(int)
+        order = np.argsort(lm.created_s[ids], kind="stable")
+        _, first = np.unique(cell[order], return_index=True)
+        pick = order[first][: c.refind_max_candidates]
+        found_ids, found_px = [], []
+        r, ph = c.refind_radius_px, c.patch_half_px
+        for i in pick:
+            u, v = int(round(uv[i, 0])), int(round(uv[i, 1]))
+            win = gray[v - r - ph:v + r + ph + 1, u - r - ph:u + r + ph + 1]
+            tpl = lm.patch[ids[i]]
+            if win.shape[0] < tpl.shape[0] or win.shape[1] < tpl.shape[1] or float(tpl.std()) < 4.0:
+                continue
+            res = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+            _, best, _, loc = cv2.minMaxLoc(res)
+            if best < c.refind_min_score:
+                continue
+            # distinctiveness: the best peak must clearly beat any other peak (bricks repeat)
+            res2 = res.copy()
+            x0, y0 = loc
+            res2[max(0, y0 - 3):y0 + 4, max(0, x0 - 3):x0 + 4] = -1.0
+            if float(res2.max()) > best - 0.08:
+                continue
+            dx = dy = 0.0
+            if 0 < x0 < res.shape[1] - 1:
+                a, b0, cc = res[y0, x0 - 1], res[y0, x0], res[y0, x0 + 1]
+                den = a - 2 * b0 + cc
+                dx = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
+            if 0 < y0 < res.shape[0] - 1:
+                a, b0, cc = res[y0 - 1, x0], res[y0, x0], res[y0 + 1, x0]
+                den = a - 2 * b0 + cc
+                dy = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
+            found_ids.append(ids[i])
+            found_px.append((u - r + x0 + dx, v - r + y0 + dy))
+        return np.asarray(found_ids, np.int64), np.asarray(found_px, float).reshape(-1, 2)
+
+    # ----------------------------------------------------------------- main entry
+    def update(self, frame: CameraFrame, telemetry: list[Telemetry]) -> PoseEstimate:
+        """Fuse the telemetry received since the last frame, then the frame; returns the pose at ``frame.t_s``."""
+        if not isinstance(frame, CameraFrame):
+            raise InputDataError(f"DroneLocalizer.update needs a CameraFrame, got {type(frame).__name__}")
+        c = self.config
+        self.n_frames += 1
+        self._apply_telemetry(telemetry)
+        if self._t_s is None:
+            self._t_s = frame.t_s
+        if frame.t_s > self._t_s:
+            self.kf.predict(frame.t_s - self._t_s)
+            self._t_s = frame.t_s
+        gray = to_gray(frame.image_rgb)
+        R_pred = self._predicted_rotation(frame)
+        first = self.vo.prev_gray is None
+        step = self.vo.process(gray)
+        tracks = self.vo.tracks
+        status = "init" if first else ("lost" if step.lost else "vo")
+        n_inl = 0
+        # 1. PnP on the tracked landmarks
+        has_lm = tracks.landmark >= 0
+        if np.count_nonzero(has_lm) >= c.pnp_min_points:
+            sel = np.flatnonzero(has_lm)
+            ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[tracks.landmark[sel]], tracks.px[sel], R_pred,
+                                           self.kf.position)
+            if ok:
+                self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
+                n_inl = int(np.count_nonzero(inl))
+                status = "map"
+                bad = np.zeros(len(tracks), bool)
+                bad[sel[~inl]] = True
+                tracks.keep(~bad)
+                if step.prev_kf_px is not None:
+                    step.prev_kf_px = step.prev_kf_px[~bad]
+        if status != "map":
+            self.R_world_cam = R_pred if not first else self.R_world_cam
+        T = Pose(self.R_world_cam, self.kf.position)
+        new_xyz = np.zeros((0, 3))
+        new_rgb = np.zeros((0, 3), np.uint8)
+        track_px = np.zeros((0, 2))
+        track_inv = np.zeros(0)
+        n_refound = 0
+        if step.is_keyframe:
+            # 2. re-find older landmarks, and let them pull the pose back onto the older map
+            found_ids, found_px = self._refind(gray, T, frame.t_s)
+            n_refound = len(found_ids)
+            if n_refound >= c.anchor_min_points:
+                ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
+                if ok:
+                    self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m)
+                    T = Pose(self.R_world_cam, self.kf.position)
+                    found_ids, found_px = found_ids[inl], found_px[inl]
+                    # younger landmarks that disagree with the corrected pose were built on drift: unlink them
+                    lm_idx = np.flatnonzero(tracks.landmark >= 0)
+                    if lm_idx.size:
+                        uv, z = self.intrinsics.project(T.inverse().apply(self.landmarks.xyz[tracks.landmark[lm_idx]]))
+                        err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
+                        tracks.landmark[lm_idx[(err > c.pnp_reprojection_px) | (z <= 0)]] = -1
+                    status = "map"
+                    n_inl = max(n_inl, int(np.count_nonzero(inl)))
+                else:
+                    found_ids = found_ids[:0]
+            else:
+                found_ids = found_ids[:0]
+            # 3. triangulate tracks seen at the previous keyframe
+            if self._kf_pose is not None and step.prev_kf_px is not None and len(tracks):
+                has_prev = np.isfinite(step.prev_kf_px[:, 0])
+                idx = np.flatnonzero(has_prev)
+                if idx.size:
+                    X, inv_d, par, err = triangulate(self.intrinsics, self._kf_pose, T, step.prev_kf_px[idx],
+                                                     tracks.px[idx].astype(float))
+                    track_px, track_inv = tracks.px[idx].astype(float), inv_d
+                    depth = np.where(inv_d > 1e-9, 1.0 / np.maximum(inv_d, 1e-9), np.inf)
+                    good = ((tracks.landmark[idx] < 0) & (par >= c.min_parallax_rad)
+                            & (err <= c.max_triangulation_error_px) & (depth > 0.3)
+                            & (depth < c.max_landmark_depth_m))
+                    gi = idx[good]
+                    if gi.size:
+                        patches, pok = extract_patches(gray, tracks.px[gi], c.patch_half_px)
+                        gi, Xg, patches = gi[pok], X[good][pok], patches[pok]
+                        px_i = np.round(tracks.px[gi]).astype(int)
+                        rgb = frame.image_rgb[px_i[:, 1], px_i[:, 0]] if frame.image_rgb.ndim == 3 else \
+                            np.repeat(gray[px_i[:, 1], px_i[:, 0], None], 3, axis=1)
+                        ids = self.landmarks.add(Xg, rgb, patches, T.t, frame.t_s)
+                        tracks.landmark[gi] = ids
+                        new_xyz, new_rgb = Xg, np.asarray(rgb, np.uint8)
+            # re-found landmarks become tracks (KLT follows them from now on)
+            if len(found_ids):
+                tracks.add(found_px.astype(np.float32), found_ids)
+                tracks.kf_px[-len(found_ids):] = found_px.astype(np.float32)
+            self._kf_pose = T
+        lm_sel = np.flatnonzero(tracks.landmark >= 0)
+        return PoseEstimate(
+            drone_id=frame.drone_id, seq=frame.seq, t_s=frame.t_s, T_world_cam=T,
+            velocity_world_mps=self.kf.velocity, position_cov_m2=self.kf.position_cov, status=status,
+            n_tracked=len(tracks), n_pnp_inliers=n_inl, is_keyframe=step.is_keyframe, n_refound=n_refound,
+            new_points_world=new_xyz, new_points_rgb=new_rgb,
+            visible_points_world=self.landmarks.xyz[tracks.landmark[lm_sel]].copy(),
+            visible_points_px=tracks.px[lm_sel].astype(float), track_px=track_px, track_inv_depth=track_inv)
