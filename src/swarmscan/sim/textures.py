@@ -25,7 +25,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-TEXTURE_VERSION = 3
+TEXTURE_VERSION = 4
 """Bump when a generator changes, so stale cache files are not reused."""
 
 BRICK_LEN_M = 0.25
@@ -193,7 +193,10 @@ def _periodic_noise(rng: np.random.Generator, h: int, w: int, sigma_px: float) -
 
 def _grain(rng: np.random.Generator, h: int, w: int, amp: float) -> np.ndarray:
     """Per-texel luminance grain (h, w, 1): the high-frequency detail corner detectors need."""
-    return (1.0 + amp * rng.standard_normal((h, w, 1))).astype(np.float32)
+    g = rng.standard_normal((h, w, 1), dtype=np.float32)
+    g *= np.float32(amp)
+    g += np.float32(1.0)
+    return g
 
 
 def _coords(spec: TextureSpec) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -429,32 +432,32 @@ def _gen_roof(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
 
 def _gen_ground(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
     """Asphalt apron around the building (params ``apron``: x0, z0, x1, z1 in metres) and grass beyond."""
-    import cv2
-
     x, z, tpu, tpv = _coords(spec)
     tpm = 0.5 * (tpu + tpv)
     h, w = len(z), len(x)
-    asphalt = np.float32([0.27, 0.27, 0.28]) * (1.0 + 0.25 * rng.standard_normal((h, w, 1)).astype(np.float32))
-    asphalt *= (1.0 + 0.1 * _fractal(rng, h, w, [0.3 * tpm, 2 * tpm], [0.5, 0.5]))[..., None]
-    crack = np.abs(_smooth_noise(rng, h, w, max(3.0, 1.5 * tpm))) < 0.015
-    asphalt[crack] *= 0.5
-    grass_base = np.float32([0.30, 0.45, 0.18])
-    gvar = _fractal(rng, h, w, [0.2 * tpm, 1.5 * tpm, 6 * tpm], [0.3, 0.4, 0.3])
-    grass = grass_base * (1.0 + 0.3 * rng.standard_normal((h, w, 1)).astype(np.float32))
-    grass = grass * (1.0 + 0.25 * gvar)[..., None] + (np.clip(gvar, 0.3, None) - 0.3)[..., None] * np.float32(
-        [0.25, 0.12, 0.05])
     x0, z0, x1, z1 = spec.param("apron", (0.0, 0.0, 0.0, 0.0))
-    edge = np.float32(0.4)
     dx = np.maximum(np.maximum(x0 - x, x - x1), 0)[None, :]
     dz = np.maximum(np.maximum(z0 - z, z - z1), 0)[:, None]
-    inside = (np.hypot(dx, dz) <= 0)
-    img = np.where(inside[..., None], asphalt, grass)
-    kerb = (np.hypot(dx, dz) > 0) & (np.hypot(dx, dz) < edge * 0.5)
+    dist = np.sqrt(dx * dx + dz * dz)
+    inside = dist <= 0
+    fine = rng.standard_normal((h, w), dtype=np.float32)
+    coarse = _fractal(rng, h, w, [0.3 * tpm, 2 * tpm], [0.5, 0.5])
+    # Asphalt: luminance only, fine grain and a few cracks.
+    lum = 0.27 * (1.0 + 0.25 * fine) * (1.0 + 0.1 * coarse)
+    crack = np.abs(_smooth_noise(rng, h, w, max(3.0, 1.5 * tpm))) < 0.015
+    lum[crack] *= 0.5
+    # Grass: green with the same fine grain (decorrelated by a shift) and brownish dry patches.
+    gvar = coarse + 0.3 * _smooth_noise(rng, h, w, max(2.0, 6 * tpm))
+    gl = (1.0 + 0.3 * np.roll(fine, (7, 13), axis=(0, 1))) * (1.0 + 0.25 * gvar)
+    dry = np.clip(gvar - 0.3, 0.0, None)
+    img = np.empty((h, w, 3), np.float32)
+    for c, (g, d) in enumerate(zip((0.30, 0.45, 0.18), (0.25, 0.12, 0.05), strict=True)):
+        img[:, :, c] = np.where(inside, lum, g * gl + d * dry)
+    kerb = (dist > 0) & (dist < 0.2)
     img[kerb] = np.float32([0.62, 0.61, 0.58])
     # Painted parking lines on the apron's front part.
     lines = (((x - x0) % 2.5) < 0.12)[None, :] & ((z > z1 - 5.0) & (z < z1 - 0.5))[:, None] & inside
     img[lines] = np.float32([0.85, 0.85, 0.8])
-    img = cv2.GaussianBlur(img, (0, 0), 0.5)
     return img
 
 

@@ -71,8 +71,8 @@ class WorldConfig:
     wing_size_m: tuple[float, float, float] | None = None
     """Optional second wing making an L-shaped footprint: x, y, z size, attached behind the main box's
     right end (x from size_x - wing_x to size_x, y from size_y to size_y + wing_y). None: no wing."""
-    ground_size_m: float = 80.0
-    """Side of the square ground plane centred on the building, metres."""
+    ground_size_m: float | None = None
+    """Side of the square ground plane centred on the building, metres; None: max(60, 2.5 x longest side + 40)."""
     neighbours: bool = True
     """Place neighbouring buildings around (they occlude and add clutter, like a real street)."""
     neighbour_count: int = 3
@@ -83,7 +83,7 @@ class WorldConfig:
     """Facade texture density, texels per metre (128 gives ~2 texels/pixel at 5 m with 640x480, HFOV 90)."""
     max_texture_px: int = 4096
     """Largest texture side, texels; big facades get a lower density instead of a bigger image."""
-    ground_texels_per_m: float = 40.0
+    ground_texels_per_m: float = 32.0
     """Ground texture density, texels per metre."""
     sun_azimuth_deg: float = 240.0
     """Direction the sunlight comes FROM, CCW from +x, degrees (240: front-left)."""
@@ -108,8 +108,10 @@ class WorldConfig:
                 raise ConfigError(f"wing_size_m {w} must be three positive numbers (or null)")
             if w[0] > self.size_m[0]:
                 raise ConfigError(f"wing length {w[0]} m exceeds the building length {self.size_m[0]} m")
+        if self.ground_size_m is not None and not self.ground_size_m > 0:
+            raise ConfigError(f"world ground_size_m={self.ground_size_m} must be positive (or null for automatic)")
         for name in ("floor_height_m", "window_width_m", "window_height_m", "window_spacing_m", "texels_per_m",
-                     "ground_texels_per_m", "ground_size_m"):
+                     "ground_texels_per_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"world {name}={getattr(self, name)} must be positive")
         for name in ("ground_floor_height_m", "parapet_height_m", "neighbour_clearance_m", "pilaster_depth_m",
@@ -452,7 +454,8 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
     building_box = Box3(bmins, bmaxs)
 
     # Neighbours: plaster buildings on a ring around, outside the clearance, inside the ground.
-    half = cfg.ground_size_m / 2.0
+    ground_m = cfg.ground_size_m if cfg.ground_size_m is not None else max(60.0, 2.5 * max(X, Y) + 40.0)
+    half = ground_m / 2.0
     centre = building_box.center
     placed: list[tuple[np.ndarray, np.ndarray]] = []
     if cfg.neighbours:
@@ -495,7 +498,7 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
     # Ground texture: u along +x from gmin.x, v along -y from gmax.y (the "+z" face convention).
     apron = (building_box.min[0] - margin - gmin[0], gmax[1] - (building_box.max[1] + margin),
              building_box.max[0] + margin - gmin[0], gmax[1] - (building_box.min[1] - margin))
-    gkey = b.unique("ground", "ground", (cfg.ground_size_m, cfg.ground_size_m), seed0 + 300, cfg.ground_texels_per_m,
+    gkey = b.unique("ground", "ground", (ground_m, ground_m), seed0 + 300, cfg.ground_texels_per_m,
                     apron=tuple(round(float(a), 4) for a in apron))
     corners, _, n = _face_quad(gmin, gmax + (0, 0, 0), "+z")
     b.quad("ground", corners, [(0, 0), (1, 0), (1, 1), (0, 1)], n, gkey, False)
