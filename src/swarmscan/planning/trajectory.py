@@ -1,0 +1,268 @@
+"""Snake trajectories inside one sub-area (paper Figure 2, and Figure 4's sub-sub-areas).
+
+Geometry of one drone's scan, for a sub-area slab ``[x_lo, x_hi]`` of the building box:
+
+* **front**: rows at ``y = y_min - D`` (distance D to the front wall), camera yaw +90° + A, pitch 0;
+  rows from the lowest flyable height up to the roof line, evenly spaced at most ``H_max = (1 - o_v) b``
+  apart; capture points along each row evenly spaced at most ``(1 - o_h) a`` apart, the first and last
+  at the slab's edges so neighbouring drones' images join across the gap G.
+* **roof**: rows along x at height D above the roof (``z_max + D``), from the front edge to the back edge
+  (rows ``(1 - o_v) b_roof`` apart along y), camera yaw +90° and pitch R (default -90°, nadir: the
+  footprint is then the same a x b as on the walls and the flat roof is covered evenly).
+* **back**: like the front at ``y = y_max + D``, camera yaw -90° + A, top to bottom.
+
+Between parts the drone first climbs to ``z_max + D`` and then moves horizontally, so no straight leg
+comes closer than D to the building's edges. A follower gets the snake's corners and every capture point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from swarmscan.errors import ConfigError
+from swarmscan.geometry import Box3, R_world_cam_from_yaw_pitch
+
+_EPS = 1e-6
+
+
+class RawPoint(NamedTuple):
+    """A waypoint before timing: position (3,), camera yaw/pitch in degrees, segment label, capture flag."""
+
+    position: np.ndarray
+    yaw_deg: float
+    pitch_deg: float
+    segment: str
+    capture: bool
+
+
+@dataclass(frozen=True)
+class ScanGeometry:
+    """Shared scan settings of every drone (all lengths metres, angles degrees)."""
+
+    distance_m: float
+    """D: distance to facades and to the roof."""
+    footprint_m: tuple[float, float]
+    """(a, b) footprint on a facade at distance D (width along the row, height)."""
+    footprint_roof_m: tuple[float, float]
+    """Footprint on the roof: along x, along y."""
+    roof_view_offset_m: float
+    """How far ahead (+y) of the drone the roof footprint's centre lies (0 at nadir)."""
+    overlap_vertical: float
+    """Target overlap between rows."""
+    overlap_horizontal: float
+    """Target overlap along rows."""
+    yaw_offset_deg: float = 0.0
+    """A: camera yaw relative to the facade normal."""
+    roof_pitch_deg: float = -90.0
+    """R: camera pitch over the roof."""
+    takeoff_height_m: float = 2.0
+    """Height above the building's base of the lowest facade row."""
+
+    @property
+    def H_max_m(self) -> float:
+        return (1.0 - self.overlap_vertical) * self.footprint_m[1]
+
+    @property
+    def spacing_max_m(self) -> float:
+        return (1.0 - self.overlap_horizontal) * self.footprint_m[0]
+
+    @property
+    def H_roof_max_m(self) -> float:
+        return (1.0 - self.overlap_vertical) * self.footprint_roof_m[1]
+
+    @property
+    def spacing_roof_max_m(self) -> float:
+        return (1.0 - self.overlap_horizontal) * self.footprint_roof_m[0]
+
+
+def roof_footprint(hfov_rad: float, vfov_rad: float, distance_m: float, pitch_deg: float,
+                   scale: tuple[float, float] = (1.0, 1.0)) -> tuple[tuple[float, float], float]:
+    """Usable footprint (along x, along y) on a flat roof D below a pinhole camera pitched ``pitch_deg``.
+
+    At nadir this is the facade footprint; for an oblique view it is the largest rectangle inside the
+    trapezoid (width at the near edge). Returns the footprint and the forward offset of its centre.
+    ``scale`` multiplies the result (the paper model's ratio to the pinhole one).
+    """
+    depression = -math.radians(pitch_deg)
+    if not (math.radians(30.0) <= depression <= math.pi / 2 + _EPS):
+        raise ConfigError(f"roof camera pitch R {pitch_deg:g} deg must be between -90 (nadir) and -30 degrees")
+    far = depression - vfov_rad / 2.0
+    if far <= math.radians(2.0):
+        raise ConfigError(f"with VFOV {math.degrees(vfov_rad):.3g} deg the roof camera at R = {pitch_deg:g} deg sees "
+                          "the horizon; pitch it further down")
+    R = R_world_cam_from_yaw_pitch(math.pi / 2, -depression)
+    tx, ty = math.tan(hfov_rad / 2.0), math.tan(vfov_rad / 2.0)
+    corners = []
+    for u, v in ((-tx, -ty), (tx, -ty), (tx, ty), (-tx, ty)):
+        ray = R @ np.array([u, v, 1.0])
+        s = distance_m / -ray[2]
+        corners.append(ray[:2] * s)
+    c = np.array(corners)  # (x, y) on the roof; image rows top (v<0, far) and bottom (v>0, near)
+    y_far, y_near = float(min(c[0, 1], c[1, 1])), float(max(c[2, 1], c[3, 1]))
+    width = float(min(abs(c[1, 0] - c[0, 0]), abs(c[2, 0] - c[3, 0])))
+    length = float(abs(y_far - y_near))
+    centre = 0.5 * float(y_far + y_near)
+    return (width * scale[0], length * scale[1]), centre * scale[1]
+
+
+def _even_positions(lo: float, hi: float, max_step: float) -> np.ndarray:
+    """Evenly spaced positions from lo to hi inclusive, at most ``max_step`` apart (a single one if lo == hi)."""
+    span = hi - lo
+    if span <= _EPS:
+        return np.array([lo])
+    n = max(1, math.ceil(span / max_step - 1e-9))
+    return np.linspace(lo, hi, n + 1)
+
+
+@dataclass(frozen=True)
+class ScanGrid:
+    """Capture positions of one sub-area: columns along x, rows in z (facades) and y (roof)."""
+
+    xs: np.ndarray
+    """Facade capture x positions (C,), left to right."""
+    xs_roof: np.ndarray
+    """Roof capture x positions (C_r,), left to right."""
+    zs: np.ndarray
+    """Facade row heights (R,), bottom to top."""
+    ys_roof: np.ndarray
+    """Roof row y positions of the footprint centres (R_r,), front to back."""
+    y_front_m: float
+    """y of the front rows."""
+    y_back_m: float
+    """y of the back rows."""
+    z_roof_m: float
+    """Height of the roof rows."""
+    z_safe_m: float
+    """Height at which a drone may cross over the building (D above the roof)."""
+    roof_view_offset_m: float
+    """Roof drone y = footprint centre y - this offset."""
+    geometry: ScanGeometry
+    """Settings the grid was built from."""
+
+    @property
+    def H_m(self) -> float:
+        return float(np.diff(self.zs).max()) if len(self.zs) > 1 else 0.0
+
+    @property
+    def H_roof_m(self) -> float:
+        return float(np.diff(self.ys_roof).max()) if len(self.ys_roof) > 1 else 0.0
+
+    @property
+    def spacing_m(self) -> float:
+        return float(np.diff(self.xs).max()) if len(self.xs) > 1 else 0.0
+
+    @property
+    def spacing_roof_m(self) -> float:
+        return float(np.diff(self.xs_roof).max()) if len(self.xs_roof) > 1 else 0.0
+
+
+def make_grid(subarea: Box3, building: Box3, geo: ScanGeometry) -> ScanGrid:
+    """Capture grid of ``subarea`` (a slab of ``building``) for the settings ``geo``."""
+    D = geo.distance_m
+    z_lo = min(float(building.min[2]) + geo.takeoff_height_m, float(building.max[2]))
+    xs = _even_positions(float(subarea.min[0]), float(subarea.max[0]), geo.spacing_max_m)
+    xs_roof = _even_positions(float(subarea.min[0]), float(subarea.max[0]), geo.spacing_roof_max_m)
+    zs = _even_positions(z_lo, float(building.max[2]), geo.H_max_m)
+    ys = _even_positions(float(building.min[1]), float(building.max[1]), geo.H_roof_max_m)
+    return ScanGrid(xs, xs_roof, zs, ys, float(building.min[1]) - D, float(building.max[1]) + D,
+                    float(building.max[2]) + D, float(building.max[2]) + D, geo.roof_view_offset_m, geo)
+
+
+def facade_rows(grid: ScanGrid, side: str, row_indices: list[int], left_first: bool = True) -> list[RawPoint]:
+    """Snake over facade rows ``row_indices`` (in the given order) on ``side`` ``front`` or ``back``."""
+    y = grid.y_front_m if side == "front" else grid.y_back_m
+    yaw = (90.0 if side == "front" else -90.0) + grid.geometry.yaw_offset_deg
+    out: list[RawPoint] = []
+    forward = left_first
+    for r in row_indices:
+        xs = grid.xs if forward else grid.xs[::-1]
+        out.extend(RawPoint(np.array([x, y, grid.zs[r]]), yaw, 0.0, side, True) for x in xs)
+        forward = not forward
+    return out
+
+
+def roof_rows(grid: ScanGrid, row_indices: list[int], col_range: tuple[int, int] | None = None,
+              left_first: bool = True) -> list[RawPoint]:
+    """Snake over roof rows ``row_indices`` using roof columns ``col_range`` (inclusive index pair)."""
+    c0, c1 = col_range if col_range is not None else (0, len(grid.xs_roof) - 1)
+    cols = grid.xs_roof[c0:c1 + 1]
+    pitch = grid.geometry.roof_pitch_deg
+    out: list[RawPoint] = []
+    forward = left_first
+    for r in row_indices:
+        xs = cols if forward else cols[::-1]
+        y = grid.ys_roof[r] - grid.roof_view_offset_m
+        out.extend(RawPoint(np.array([x, y, grid.z_roof_m]), 90.0, pitch, "roof", True) for x in xs)
+        forward = not forward
+    return out
+
+
+def route(p: np.ndarray, q: np.ndarray, grid: ScanGrid, x_range: tuple[float, float], z_transit_m: float,
+          segment: str, yaw_deg: float, pitch_deg: float) -> list[RawPoint]:
+    """Intermediate points (excluding p and q) of a safe leg from p to q.
+
+    Straight when both ends are on the same outer side of the building (front or back plane or beyond)
+    and inside the drone's x range; otherwise up to the crossing height, across, and down. Legs that
+    leave the drone's x range cross at ``z_transit_m`` (above every scan airspace).
+    """
+    lo, hi = x_range
+    inside = lo - _EPS <= p[0] <= hi + _EPS and lo - _EPS <= q[0] <= hi + _EPS
+    front = p[1] <= grid.y_front_m + _EPS and q[1] <= grid.y_front_m + _EPS
+    back = p[1] >= grid.y_back_m - _EPS and q[1] >= grid.y_back_m - _EPS
+    if inside and (front or back):
+        return []
+    z = grid.z_safe_m if inside else z_transit_m
+    pts = []
+    if p[2] < z - _EPS:
+        pts.append(np.array([p[0], p[1], z]))
+    if np.hypot(q[0] - p[0], q[1] - p[1]) > _EPS:
+        pts.append(np.array([q[0], q[1], max(z, q[2])]))
+    if pts and np.linalg.norm(pts[-1] - q) < _EPS:
+        pts.pop()
+    return [RawPoint(x, yaw_deg, pitch_deg, segment, False) for x in pts]
+
+
+def path_length_m(points: list[RawPoint]) -> float:
+    if len(points) < 2:
+        return 0.0
+    p = np.array([r.position for r in points])
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def join(parts: list[list[RawPoint]], grid: ScanGrid, x_range: tuple[float, float], z_transit_m: float,
+         segments: list[str]) -> list[RawPoint]:
+    """Concatenate point lists, inserting a safe :func:`route` between consecutive ones.
+
+    ``segments[i]`` labels the leg that leads into ``parts[i]`` (i >= 1); the camera keeps the attitude of
+    the part it arrives at so it is already pointed when capturing starts.
+    """
+    out: list[RawPoint] = list(parts[0])
+    for part, seg in zip(parts[1:], segments[1:], strict=True):
+        if not part:
+            continue
+        a, b = out[-1], part[0]
+        out.extend(route(a.position, b.position, grid, x_range, z_transit_m, seg, b.yaw_deg, b.pitch_deg))
+        if np.linalg.norm(out[-1].position - b.position) < _EPS and not out[-1].capture:
+            out.pop()
+        out.extend(part)
+    return out
+
+
+def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
+                  z_transit_m: float) -> list[RawPoint]:
+    """The paper's full snake: take off, front bottom->top, roof front->back, back top->bottom, return."""
+    n_rows = len(grid.zs)
+    front = facade_rows(grid, "front", list(range(n_rows)), left_first=True)
+    right_end = front[-1].position[0] > front[0].position[0]
+    roof = roof_rows(grid, list(range(len(grid.ys_roof))), left_first=not right_end)
+    roof_right_end = roof[-1].position[0] > roof[0].position[0]
+    back = facade_rows(grid, "back", list(range(n_rows))[::-1], left_first=not roof_right_end)
+    start = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "takeoff", False)]
+    end = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "return", False)]
+    pts = join([start, front, roof, back, end], grid, x_range, z_transit_m,
+               ["takeoff", "takeoff", "roof", "back", "return"])
+    return pts
