@@ -494,7 +494,10 @@ def _gen_railing_tile(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray
     h, w = len(z), len(x)
     panel = np.float32(rng.uniform(0.4, 0.8, 3))
     img = np.ones((h, w, 3), np.float32) * panel * (1.0 + 0.08 * _periodic_noise(rng, h, w, 0.1 * tpm))[..., None]
-    bars = ((x % 0.12) < 0.025)[None, :] | ((z % 1.0) < 0.05)[:, None]
+    su, sv = spec.size_m
+    pitch = su / max(1, round(su / 0.12))  # a whole number of bars per tile, so the tile wraps
+    rail = sv / max(1, round(sv / 1.0))
+    bars = ((x % pitch) < 0.025)[None, :] | ((z % rail) < 0.05)[:, None]
     img = np.where(bars[..., None], np.float32([0.15, 0.15, 0.17]), img)
     return img * _grain(rng, h, w, 0.05)
 
