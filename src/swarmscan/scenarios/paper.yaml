@@ -1,0 +1,40 @@
+# The paper's simulated experiment (section 4.2): a 60 x 40 x 30 m building, three drones at 1 m/s with
+# five minutes of battery, distance D = 5 m to the walls, 40 % overlap between rows.
+name: paper
+description: The paper's section 4.2 experiment - 60 x 40 x 30 m, 3 drones, 1 m/s, 5 min, D = 5 m, overlap 0.4.
+seed: 42
+world:
+  size_m: [60.0, 40.0, 30.0]
+  ground_size_m: 200.0
+  neighbour_clearance_m: 20.0
+camera:
+  width: 640
+  height: 480
+  hfov_deg: 90.0
+frame_rate_hz: 10.0
+physics_rate_hz: 50.0
+drone:
+  preset: paper
+  battery_s: 300.0
+  cruise_speed_mps: 1.0
+  hover_height_m: 2.0
+wind:
+  steady_mps: 2.0
+  direction_deg: 60.0
+  gust_std_mps: 0.5
+  gust_tau_s: 3.0
+sensors:
+  telemetry_rate_hz: 25.0
+mission:
+  n_drones: 3
+  distance_m: 5.0
+  overlap: 0.4
+  gap_m: 2.0
+  speed_mps: 1.0
+  battery_s: 300.0
+  rough_bounds_margin_m: 2.0
+  takeoff_height_m: 2.0
+  min_separation_m: 3.0
+placement:
+  position_std_m: 0.3
+  yaw_std_deg: 3.0
