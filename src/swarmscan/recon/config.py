@@ -1,0 +1,118 @@
+"""Typed configuration of the offline photogrammetry chain (``swarmscan reconstruct``)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class FeatureConfig:
+    """SIFT extraction."""
+
+    max_features: int = 4000
+    """Maximum SIFT features per image; matching time grows with it."""
+    max_image_size_px: int = 1600
+    """Images are downscaled so that their longer side is at most this many pixels before extraction."""
+
+
+@dataclass
+class MatchingConfig:
+    """Which image pairs are matched, and how."""
+
+    matcher: str = "auto"
+    """``auto`` (pose-guided with poses, else sequential/exhaustive), ``pose``, ``sequential``, ``exhaustive``."""
+    max_neighbors: int = 12
+    """Pose-guided: at most this many partners per image, the best overlapping first."""
+    min_overlap: float = 0.15
+    """Pose-guided: minimum fraction of one view's footprint that falls inside the other view."""
+    max_view_angle_deg: float = 60.0
+    """Pose-guided: maximum angle between two optical axes for a pair."""
+    scene_depth_m: float | None = None
+    """Distance from the cameras to the surface used for footprints; None: from the online map, else 10 m."""
+    sequential_overlap: int = 10
+    """Sequential: each image is matched with this many following images."""
+    exhaustive_max_images: int = 40
+    """``auto`` without poses uses exhaustive matching only up to this many images."""
+    vocab_tree_path: str | None = None
+    """Optional COLMAP vocabulary-tree file; enables loop detection for sequential matching."""
+
+
+@dataclass
+class MappingConfig:
+    """Structure from motion."""
+
+    mapper: str = "auto"
+    """``auto``, ``incremental`` (COLMAP, uses the priors in bundle adjustment) or ``global`` (GLOMAP)."""
+    global_min_images: int = 400
+    """``auto`` uses the global mapper directly from this many images on (faster on large sets)."""
+    fallback_below_fraction: float = 0.95
+    """``auto`` also tries the global mapper when incremental mapping registers less than this fraction."""
+    use_pose_priors: bool = True
+    """Use the drones' estimated positions as priors so the model is metric in the mission frame."""
+    default_prior_std_m: float = 0.5
+    """Prior position standard deviation when the store does not give one, metres."""
+    refine_intrinsics: bool | None = None
+    """Refine focal length/distortion in bundle adjustment; None: only when the camera is guessed."""
+    min_registered_fraction: float = 0.3
+    """Below this fraction of registered images the mapping stage fails (images do not overlap)."""
+
+
+@dataclass
+class DenseConfig:
+    """CPU densification (StereoSGBM on rectified pairs) and fusion."""
+
+    enabled: bool = True
+    """Run densification and meshing at all."""
+    max_image_size_px: int = 800
+    """Images are downscaled to this longer side for stereo."""
+    min_baseline_ratio: float = 0.06
+    """Minimum baseline / scene depth of a stereo pair."""
+    max_baseline_ratio: float = 0.45
+    """Maximum baseline / scene depth of a stereo pair."""
+    max_pair_angle_deg: float = 25.0
+    """Maximum angle between the optical axes of a stereo pair."""
+    pairs_per_image: int = 2
+    """Stereo partners per reference image."""
+    voxel_m: float | None = None
+    """Fusion voxel size, metres; None: 1.5 x the median pixel footprint."""
+    min_views: int = 2
+    """A fused point must be seen by this many distinct stereo pairs."""
+
+
+@dataclass
+class MeshConfig:
+    """Poisson meshing and trimming."""
+
+    enabled: bool = True
+    """Build ``model.ply``/``model.glb`` from the fused cloud."""
+    poisson_depth: int = 10
+    """Octree depth of Poisson reconstruction."""
+    trim_distance_voxels: float = 3.0
+    """Faces farther than this many fusion voxels from any fused point are cut away."""
+
+
+@dataclass
+class ReconConfig:
+    """Everything ``reconstruct`` needs; saved next to the outputs."""
+
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    """SIFT extraction."""
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    """Pair selection and matching."""
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    """Structure from motion."""
+    dense: DenseConfig = field(default_factory=DenseConfig)
+    """Densification."""
+    mesh: MeshConfig = field(default_factory=MeshConfig)
+    """Meshing."""
+    num_threads: int = 1
+    """Threads for pycolmap and OpenCV (the machine is shared)."""
+    min_images: int = 3
+    """Fewer usable images than this is an input error."""
+    default_hfov_deg: float = 65.0
+    """Horizontal field of view assumed for photos without EXIF focal length."""
+    skip_bad_images: bool = False
+    """Skip unreadable or truncated images with a warning instead of failing the import."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,342 @@
+"""Stages 2-4 and 7: SIFT extraction, matching, mapping with pose priors, and the COLMAP model export.
+
+All pycolmap calls live here (imported lazily: it is the ``recon`` extra). The database is created by
+the extraction stage only; a rerun of extraction starts a fresh database (and removes any stale
+``-wal``/``-shm`` next to it, which would corrupt a new file of the same name).
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from swarmscan.errors import DependencyMissingError, ReconstructionError
+from swarmscan.geometry import Pose
+from swarmscan.recon.config import ReconConfig
+from swarmscan.recon.inputs import ImageSet
+
+log = logging.getLogger(__name__)
+
+
+def import_pycolmap():
+    try:
+        import pycolmap
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise DependencyMissingError("photogrammetry needs pycolmap: pip install 'swarmscan[recon]'") from exc
+    return pycolmap
+
+
+def remove_database(db_path: Path) -> None:
+    """Delete a database with its WAL companions (a stale -wal/-shm would corrupt a new file)."""
+    for suffix in ("", "-wal", "-shm", "-journal"):
+        Path(str(db_path) + suffix).unlink(missing_ok=True)
+
+
+def _camera_for(pycolmap, rec, refine: bool):
+    K = rec.intrinsics
+    if rec.intrinsics_known and K.has_distortion:
+        k1, k2, p1, p2 = (list(K.dist) + [0.0] * 4)[:4]
+        cam = pycolmap.Camera(model="OPENCV", width=K.width, height=K.height,
+                              params=[K.fx, K.fy, K.cx, K.cy, k1, k2, p1, p2])
+    elif rec.intrinsics_known and not refine:
+        cam = pycolmap.Camera(model="PINHOLE", width=K.width, height=K.height, params=[K.fx, K.fy, K.cx, K.cy])
+    else:
+        cam = pycolmap.Camera(model="SIMPLE_RADIAL", width=K.width, height=K.height,
+                              params=[0.5 * (K.fx + K.fy), K.cx, K.cy, 0.0])
+    # Known calibration (drone camera) or EXIF focal length: tell the mappers they can trust it.
+    cam.has_prior_focal_length = bool(rec.intrinsics_known or rec.camera_key.startswith("exif:"))
+    return cam
+
+
+def refine_intrinsics(images: ImageSet, cfg: ReconConfig) -> bool:
+    if cfg.mapping.refine_intrinsics is not None:
+        return bool(cfg.mapping.refine_intrinsics)
+    return not all(r.intrinsics_known for r in images.records)
+
+
+def extract_features(images: ImageSet, db_path: Path, cfg: ReconConfig) -> None:
+    """Create the database: one camera per camera key, SIFT features of every image, pose priors."""
+    pycolmap = import_pycolmap()
+    remove_database(db_path)
+    db_path.parent.mkdir(parents=True, exist_ok=True)
+    refine = refine_intrinsics(images, cfg)
+    by_key: dict[str, list] = {}
+    for r in images.records:
+        by_key.setdefault(r.camera_key, []).append(r)
+    opts = pycolmap.FeatureExtractionOptions()
+    opts.num_threads = cfg.num_threads
+    opts.max_image_size = cfg.features.max_image_size_px
+    opts.sift.max_num_features = cfg.features.max_features
+    with pycolmap.Database.open(db_path) as db:
+        cam_ids = {key: db.write_camera(_camera_for(pycolmap, recs[0], refine)) for key, recs in by_key.items()}
+    for key, recs in by_key.items():
+        reader = pycolmap.ImageReaderOptions()
+        reader.existing_camera_id = cam_ids[key]
+        log.info("extracting SIFT (max %d features) from %d images of camera %s", cfg.features.max_features,
+                 len(recs), key)
+        pycolmap.extract_features(db_path, images.image_root, image_names=[r.name for r in recs],
+                                  camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader,
+                                  extraction_options=opts, device=pycolmap.Device.cpu)
+    with pycolmap.Database.open(db_path) as db:
+        db_images = {im.name: im for im in db.read_all_images()}
+        missing = [r.name for r in images.records if r.name not in db_images]
+        if missing:
+            raise ReconstructionError(f"feature extraction: {len(missing)} images were not imported "
+                                      f"(e.g. {missing[:3]})")
+        few = [n for n, im in db_images.items() if db.num_keypoints_for_image(im.image_id) < 50]
+        if few:
+            log.warning("%d images have fewer than 50 SIFT features (textureless or blurred?): %s", len(few),
+                        ", ".join(few[:5]))
+        n_priors = 0
+        if cfg.mapping.use_pose_priors:
+            for r in images.records:
+                if r.T_world_cam_prior is None:
+                    continue
+                std = r.pos_std_m if np.isfinite(r.pos_std_m) and r.pos_std_m > 0 else cfg.mapping.default_prior_std_m
+                im = db_images[r.name]
+                prior = pycolmap.PosePrior(position=np.asarray(r.T_world_cam_prior.t, float),
+                                           position_covariance=np.eye(3) * std ** 2,
+                                           coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN)
+                prior.corr_data_id = im.data_id
+                db.write_pose_prior(prior)
+                n_priors += 1
+        log.info("database %s: %d images, %d cameras, %d pose priors", db_path.name, len(db_images), len(cam_ids),
+                 n_priors)
+
+
+def choose_matcher(images: ImageSet, cfg: ReconConfig) -> str:
+    m = cfg.matching.matcher
+    if m not in ("auto", "pose", "sequential", "exhaustive"):
+        raise ReconstructionError(f"matching: unknown matcher '{m}' (auto, pose, sequential, exhaustive)")
+    if m == "pose" and not images.has_poses:
+        raise ReconstructionError("matching: --matcher pose needs estimated poses (a run folder); these images "
+                                  "have none")
+    if m != "auto":
+        return m
+    if images.has_poses:
+        return "pose"
+    return "exhaustive" if len(images.records) <= cfg.matching.exhaustive_max_images else "sequential"
+
+
+def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None) -> np.ndarray:
+    from swarmscan.recon.pairs import estimate_depths_from_points
+
+    default = cfg.matching.scene_depth_m or 10.0
+    poses = [r.T_world_cam_prior for r in images.records]
+    intr = [r.intrinsics for r in images.records]
+    if cfg.matching.scene_depth_m is None and online_map is not None and online_map.exists():
+        try:
+            import trimesh
+
+            pts = np.asarray(trimesh.load(online_map, process=False).vertices, float)
+            return estimate_depths_from_points(poses, intr, pts, default)
+        except Exception as exc:  # noqa: BLE001 - the online map only refines a default
+            log.warning("online map %s unusable for scene depth (%s); using %.1f m", online_map, exc, default)
+    return np.full(len(poses), default)
+
+
+def select_pairs(images: ImageSet, cfg: ReconConfig, online_map: Path | None = None) -> list[tuple[str, str]]:
+    """Pose-guided pairs as image names."""
+    from swarmscan.recon.pairs import pose_guided_pairs
+
+    recs = images.records
+    depths = _scene_depths(images, cfg, online_map)
+    idx = pose_guided_pairs([r.T_world_cam_prior for r in recs], [r.intrinsics for r in recs], depths,
+                            streams=[(r.drone_id, r.seq) for r in recs], max_neighbors=cfg.matching.max_neighbors,
+                            min_overlap=cfg.matching.min_overlap, max_view_angle_deg=cfg.matching.max_view_angle_deg)
+    return [(recs[i].name, recs[j].name) for i, j in idx]
+
+
+def match_features(images: ImageSet, db_path: Path, pairs_path: Path, cfg: ReconConfig,
+                   online_map: Path | None = None) -> dict:
+    """Match with the chosen strategy; returns a summary (matcher, pairs tried, verified pairs)."""
+    pycolmap = import_pycolmap()
+    matcher = choose_matcher(images, cfg)
+    mopts = pycolmap.FeatureMatchingOptions()
+    mopts.num_threads = cfg.num_threads
+    with pycolmap.Database.open(db_path) as db:
+        db.clear_matches()
+        db.clear_two_view_geometries()
+    n = len(images.records)
+    if matcher == "pose":
+        pairs = select_pairs(images, cfg, online_map)
+        pairs_path.parent.mkdir(parents=True, exist_ok=True)
+        pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
+        log.info("matching %d pose-guided pairs", len(pairs))
+        pycolmap.match_image_pairs(db_path, matching_options=mopts,
+                                   pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
+                                   device=pycolmap.Device.cpu)
+        tried = len(pairs)
+    elif matcher == "sequential":
+        popts = pycolmap.SequentialPairingOptions(overlap=cfg.matching.sequential_overlap)
+        popts.num_threads = cfg.num_threads
+        if cfg.matching.vocab_tree_path:
+            popts.loop_detection = True
+            popts.vocab_tree_path = cfg.matching.vocab_tree_path
+        log.info("sequential matching of %d images (overlap %d)", n, cfg.matching.sequential_overlap)
+        pycolmap.match_sequential(db_path, matching_options=mopts, pairing_options=popts, device=pycolmap.Device.cpu)
+        tried = -1
+    else:
+        log.info("exhaustive matching of %d images (%d pairs)", n, n * (n - 1) // 2)
+        pycolmap.match_exhaustive(db_path, matching_options=mopts, device=pycolmap.Device.cpu)
+        tried = n * (n - 1) // 2
+    with pycolmap.Database.open(db_path) as db:
+        verified = int(db.num_verified_image_pairs())
+        matched = int(db.num_matched_image_pairs())
+    if tried < 0:
+        tried = matched
+    if verified == 0:
+        raise ReconstructionError(f"matching ({matcher}): no image pair has enough verified matches; the images "
+                                  f"do not overlap or lack texture")
+    return {"matcher": matcher, "pairs_tried": tried, "pairs_verified": verified}
+
+
+@dataclass
+class MappingResult:
+    """Outcome of the mapping stage."""
+
+    num_images: int
+    """Input images."""
+    num_registered: int
+    """Images registered in the kept model."""
+    num_points: int
+    """Sparse 3D points."""
+    num_models: int
+    """Models produced (only the largest is kept)."""
+    aligned_to_priors: bool
+    """Whether the model was put into the mission frame with the pose priors."""
+    mean_reproj_error_px: float
+    """Mean reprojection error, pixels."""
+    mapper: str = ""
+    """Mapper whose model was kept (incremental or global)."""
+
+
+def _map_once(pycolmap, mapper: str, images: ImageSet, db_path: Path, out: Path, cfg: ReconConfig) -> dict:
+    refine = refine_intrinsics(images, cfg)
+    use_priors = cfg.mapping.use_pose_priors and images.has_poses
+    out.mkdir(parents=True, exist_ok=True)
+    if mapper == "global":
+        gopts = pycolmap.GlobalPipelineOptions()
+        gopts.num_threads = cfg.num_threads
+        gopts.mapper.bundle_adjustment.refine_focal_length = refine
+        gopts.mapper.bundle_adjustment.refine_extra_params = refine
+        return pycolmap.global_mapping(db_path, images.image_root, out, gopts)
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.num_threads = cfg.num_threads
+    opts.ba_refine_focal_length = refine
+    opts.ba_refine_extra_params = refine
+    opts.use_prior_position = use_priors
+    opts.use_robust_loss_on_prior_position = use_priors
+    return pycolmap.incremental_mapping(db_path, images.image_root, out, opts)
+
+
+def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConfig) -> MappingResult:
+    """SfM into ``model_dir`` (binary COLMAP model), metric in the mission frame when priors exist.
+
+    ``auto``: incremental mapping (it uses the position priors inside bundle adjustment); when it leaves
+    images out (it splits where few points are shared, e.g. round a building corner) the global mapper,
+    which sees all pairs at once, is tried too and the model with more registered images is kept. Above
+    ``global_min_images`` images ``auto`` goes straight to the global mapper (much faster on large sets).
+    """
+    pycolmap = import_pycolmap()
+    mapper = cfg.mapping.mapper
+    if mapper not in ("auto", "incremental", "global"):
+        raise ReconstructionError(f"mapping: unknown mapper '{mapper}' (auto, incremental, global)")
+    n = len(images.records)
+    tries = [mapper] if mapper != "auto" else (["global"] if n >= cfg.mapping.global_min_images
+                                                else ["incremental", "global"])
+    use_priors = cfg.mapping.use_pose_priors and images.has_poses
+    tmp = Path(tempfile.mkdtemp(prefix=".mapping.", dir=model_dir.parent))
+    try:
+        best, best_models, used = None, {}, ""
+        for k, m in enumerate(tries):
+            models = _map_once(pycolmap, m, images, db_path, tmp / f"{k}_{m}", cfg)
+            if not models:
+                log.warning("mapping (%s): no model could be initialised", m)
+                continue
+            cand = max(models.values(), key=lambda r: r.num_reg_images())
+            log.info("mapping (%s): %d model(s), largest has %d/%d images", m, len(models), cand.num_reg_images(), n)
+            if best is None or cand.num_reg_images() > best.num_reg_images():
+                best, best_models, used = cand, models, m
+            if best.num_reg_images() >= cfg.mapping.fallback_below_fraction * n:
+                break
+        if best is None:
+            raise ReconstructionError("mapping: no model could be initialised (too few matches between images; "
+                                      "they may not overlap)")
+        aligned = align_to_priors(best, images, cfg) if use_priors else False
+        n_reg = best.num_reg_images()
+        frac = n_reg / max(1, n)
+        if frac < cfg.mapping.min_registered_fraction:
+            raise ReconstructionError(f"mapping: only {n_reg} of {n} images registered ({frac:.0%}); the images do "
+                                      f"not overlap enough")
+        staging = tmp / "kept"
+        staging.mkdir()
+        best.write_binary(str(staging))
+        if model_dir.exists():
+            shutil.rmtree(model_dir)
+        staging.rename(model_dir)
+        res = MappingResult(n, n_reg, best.num_points3D(), len(best_models), aligned,
+                            float(best.compute_mean_reprojection_error()), used)
+        log.info("mapping: %d/%d images registered (%s), %d points, reprojection %.2f px", n_reg, n, used,
+                 res.num_points, res.mean_reproj_error_px)
+        return res
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
+    """Similarity-align the model to the prior camera positions (robust); True if applied."""
+    pycolmap = import_pycolmap()
+    by_name = images.by_name()
+    names, locs = [], []
+    for im in rec.images.values():
+        r = by_name.get(im.name)
+        if r is not None and r.T_world_cam_prior is not None and im.has_pose:
+            names.append(im.name)
+            locs.append(r.T_world_cam_prior.t)
+    if len(names) < 3:
+        log.warning("mapping: only %d registered images have priors; model left in its own frame", len(names))
+        return False
+    stds = [r.pos_std_m for r in images.records if np.isfinite(r.pos_std_m)]
+    std = float(np.median(stds)) if stds else cfg.mapping.default_prior_std_m
+    ransac = pycolmap.RANSACOptions()
+    ransac.max_error = max(3.0 * std, 0.05)
+    sim = pycolmap.align_reconstruction_to_locations(rec, names, np.asarray(locs, float), 3, ransac)
+    if sim is None:
+        log.warning("mapping: alignment to the pose priors failed; model left as mapped")
+        return False
+    rec.transform(sim)
+    log.info("mapping: aligned to %d prior positions (scale change %.4f)", len(names), float(sim.scale))
+    return True
+
+
+def export_model(model_dir: Path, text_dir: Path, ply_path: Path) -> None:
+    """COLMAP text model (for Meshroom/OpenMVS converters) and the sparse points as PLY."""
+    pycolmap = import_pycolmap()
+    rec = pycolmap.Reconstruction(str(model_dir))
+    tmp = Path(tempfile.mkdtemp(prefix=".text.", dir=text_dir.parent))
+    try:
+        rec.write_text(str(tmp))
+        if text_dir.exists():
+            shutil.rmtree(text_dir)
+        tmp.rename(text_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    rec.export_PLY(str(ply_path))
+
+
+def load_model_poses(model_dir: Path) -> dict[str, Pose]:
+    """Registered images' T_world_cam from a COLMAP model, by image name."""
+    pycolmap = import_pycolmap()
+    rec = pycolmap.Reconstruction(str(model_dir))
+    out = {}
+    for im in rec.images.values():
+        if im.has_pose:
+            m = im.cam_from_world().matrix()
+            out[im.name] = Pose(m[:, :3], m[:, 3]).inverse()
+    return out
