@@ -114,13 +114,20 @@ class GLRenderer:
     name = "gl"
 
     def __init__(self, world, ctx=None, anisotropy: float = 16.0) -> None:
-        import moderngl
 
         t0 = time.perf_counter()
         self.world = world
         self.ctx = ctx if ctx is not None else create_egl_context()
         self._own_ctx = ctx is None
         self.gl_renderer = self.ctx.info.get("GL_RENDERER", "?")
+        with self.ctx:
+            self._setup(world, anisotropy)
+        log.info("GL renderer ready (%s): %d textures, %d draw batches in %.2f s", self.gl_renderer,
+                 len(self._textures), len(self._batches), time.perf_counter() - t0)
+
+    def _setup(self, world, anisotropy: float) -> None:
+        import moderngl
+
         self.prog = self.ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
         self.sky_prog = self.ctx.program(vertex_shader=_SKY_VERTEX, fragment_shader=_SKY_FRAGMENT)
         tri = np.array([-1.0, -1.0, 3.0, -1.0, -1.0, 3.0], np.float32)
@@ -158,8 +165,6 @@ class GLRenderer:
             vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")])
             self._batches.append((tex, vao, vbo))
         self._fbos: dict[tuple[int, int], object] = {}
-        log.info("GL renderer ready (%s): %d textures, %d draw batches in %.2f s", self.gl_renderer,
-                 len(self._textures), len(self._batches), time.perf_counter() - t0)
 
     def _fbo(self, w: int, h: int):
         fbo = self._fbos.get((w, h))
@@ -172,6 +177,11 @@ class GLRenderer:
         return fbo
 
     def render(self, T_world_cam: Pose, intrinsics: CameraIntrinsics) -> base.RenderResult:
+        # Several contexts may live in one process (e.g. two worlds): make ours current first.
+        with self.ctx:
+            return self._render(T_world_cam, intrinsics)
+
+    def _render(self, T_world_cam: Pose, intrinsics: CameraIntrinsics) -> base.RenderResult:
         import moderngl
 
         W, H = intrinsics.width, intrinsics.height
@@ -200,6 +210,15 @@ class GLRenderer:
         return base.RenderResult(np.ascontiguousarray(rgba[:, :, :3]), depth)
 
     def close(self) -> None:
+        if self.ctx is None:
+            return
+        with self.ctx:
+            self._release()
+        if self._own_ctx:
+            self.ctx.release()
+        self.ctx = None
+
+    def _release(self) -> None:
         for fbo in self._fbos.values():
             fbo.release()
         self._fbos.clear()
@@ -210,8 +229,6 @@ class GLRenderer:
             tex.release()
         self._batches.clear()
         self._textures.clear()
-        if self._own_ctx:
-            self.ctx.release()
 
     def __enter__(self):
         return self
