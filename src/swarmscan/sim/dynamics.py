@@ -185,7 +185,13 @@ class MultirotorModel:
         if on_ground and a[2] <= 0.0:
             a[:] = 0.0
             s.velocity_mps[:] = 0.0
+        v_prev = s.velocity_mps.copy()
         s.velocity_mps += a * dt_s
+        h = np.hypot(s.velocity_mps[0], s.velocity_mps[1])
+        if h > c.max_speed_mps:  # the autopilot's speed limiter brakes whatever the wind or the loop do
+            s.velocity_mps[:2] *= c.max_speed_mps / h
+        s.velocity_mps[2] = np.clip(s.velocity_mps[2], -c.max_vertical_speed_mps, c.max_vertical_speed_mps)
+        a = (s.velocity_mps - v_prev) / dt_s
         s.position_m += s.velocity_mps * dt_s
         s.accel_mps2[:] = a
         if s.position_m[2] < self.ground_z_m:  # ground contact

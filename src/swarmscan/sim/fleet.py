@@ -44,7 +44,7 @@ from swarmscan.sim.battery import Battery
 from swarmscan.sim.clock import SimClock, Ticker, WallPacer
 from swarmscan.sim.dynamics import DroneState, MultirotorModel, Rz, wrap_angle
 from swarmscan.sim.scenario import Scenario
-from swarmscan.sim.sensors import FrameCamera, ImageEffect, TelemetrySensor
+from swarmscan.sim.sensors import FrameCamera, TelemetrySensor
 from swarmscan.sim.truth import SimTruth
 from swarmscan.sim.wind import Wind
 
@@ -103,12 +103,13 @@ class SimFleet:
     """N simulated drones in one world. ``fleet.drones[id]`` implements the Drone interface."""
 
     def __init__(self, scenario: Scenario, world, renderer, start_poses: dict[str, tuple[np.ndarray, float]],
-                 mode: str = "lockstep", speed_factor: float = 1.0, image_effect: ImageEffect | None = None):
+                 mode: str = "lockstep", speed_factor: float = 1.0, camera_effects: bool = True):
         """``start_poses``: the *planned* start of each drone: (position (3,) m on the ground, yaw rad).
 
         ``world`` (a :class:`swarmscan.sim.world.World`, or None for an empty world) gives the ground height
         and the solids for the collision checks; ``renderer`` renders frames (``render(T_world_cam, K)``);
-        ``image_effect`` post-processes rendered images (camera model); ``speed_factor`` scales real time.
+        ``camera_effects``: apply the camera model's exposure drift, vignetting and noise (lens distortion
+        always applies); ``speed_factor`` scales real time in ``realtime`` mode.
         """
         if mode not in MODES:
             raise ConfigError(f"fleet mode {mode!r} must be one of {', '.join(MODES)}")
@@ -131,8 +132,7 @@ class SimFleet:
         self._realtime_task: asyncio.Task | None = None
         self._closed = False
         self._cores: dict[str, _DroneSim] = {}
-        if image_effect is None:
-            image_effect = _default_image_effect(scenario)
+        effects = dict(scenario.camera_model) if camera_effects else None
         intrinsics = scenario.camera
         p = scenario.placement
         for idx, did in enumerate(sorted(start_poses)):
@@ -151,7 +151,7 @@ class SimFleet:
                 wind=Wind(scenario.wind, rngs[2]),
                 battery=Battery(scenario.drone.battery),
                 sensor=TelemetrySensor(did, scenario.sensors, rngs[3], yaw_offset_rad=wrap_angle(yaw - true_yaw)),
-                camera=FrameCamera(did, renderer, intrinsics, rngs[4], image_effect, scenario.sensors.gimbal_noise_deg),
+                camera=FrameCamera(did, renderer, intrinsics, rngs[4], effects, scenario.sensors.gimbal_noise_deg),
                 planned_start=(pos.copy(), float(yaw)),
             )
             self._cores[did] = core
@@ -493,14 +493,3 @@ class SimFleet:
                                {c.drone_id: c.state.yaw_rad for c in cores},
                                {c.drone_id: c.airborne for c in cores})
 
-
-def _default_image_effect(scenario: Scenario) -> ImageEffect | None:
-    """The simulator's camera model (noise, exposure, distortion), if it is available."""
-    try:
-        from swarmscan.sim import camera_model
-    except ImportError:
-        return None
-    make = getattr(camera_model, "make_image_effect", None)
-    if make is None:
-        return None
-    return make(scenario.camera, scenario.camera_model)

@@ -310,6 +310,12 @@ class Scenario:
         if self.sensors.telemetry_rate_hz > self.physics_rate_hz:
             raise ConfigError(f"telemetry_rate_hz {self.sensors.telemetry_rate_hz} exceeds physics_rate_hz "
                               f"{self.physics_rate_hz}")
+        from swarmscan.sim.camera_model import CameraEffectsConfig
+
+        try:
+            CameraEffectsConfig.from_dict(self.camera_model)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"scenario section 'camera_model': {exc}") from None
         if self.mission.speed_mps > self.drone.dynamics.max_speed_mps:
             raise ConfigError(f"mission speed {self.mission.speed_mps} m/s exceeds the drone's maximum "
                               f"{self.drone.dynamics.max_speed_mps} m/s")

@@ -18,7 +18,6 @@ resulting :class:`~swarmscan.drones.messages.CameraFrame` carries no pose.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,30 +130,32 @@ class TelemetrySensor:
                          height_m=height, velocity_flu_mps=v_meas, battery_frac=min(1.0, max(0.0, batt)))
 
 
-ImageEffect = Callable[[np.ndarray, np.random.Generator, float], np.ndarray]
-"""Post-render camera effects: (rgb uint8 (H, W, 3), rng, t_s) -> rgb uint8 (noise, exposure, distortion)."""
-
-
 class FrameCamera:
     """The camera of one drone: renders at the true pose, applies the camera model, reports no pose."""
 
     def __init__(self, drone_id: str, renderer, intrinsics: CameraIntrinsics, rng: np.random.Generator,
-                 effect: ImageEffect | None = None, gimbal_noise_deg: float = 0.0):
-        """``intrinsics``: the calibrated camera (reported with each frame; the renderer gets its pinhole part)."""
+                 effects_config: dict | None = None, gimbal_noise_deg: float = 0.0):
+        """``intrinsics``: the calibrated camera, distortion included (reported with each frame).
+
+        ``effects_config``: :class:`swarmscan.sim.camera_model.CameraEffectsConfig` options (exposure drift,
+        vignetting, noise); None renders ideal images (lens distortion still applies)."""
+        from swarmscan.sim.camera_model import CameraEffects, CameraEffectsConfig
+
         self.drone_id = drone_id
         self.renderer = renderer
         self.intrinsics = intrinsics
-        self._render_intrinsics = CameraIntrinsics(intrinsics.width, intrinsics.height, intrinsics.fx,
-                                                   intrinsics.fy, intrinsics.cx, intrinsics.cy)
         self._rng = rng
-        self._effect = effect
+        self._effects = None if effects_config is None else CameraEffects(
+            CameraEffectsConfig.from_dict(effects_config), rng)
         self._gimbal_noise_rad = np.radians(gimbal_noise_deg)
 
     def capture(self, seq: int, t_s: float, T_world_cam: Pose, gimbal_pitch_rad: float) -> CameraFrame:
         """Render and post-process one frame seen from the true pose ``T_world_cam``."""
-        rgb = self.renderer.render(T_world_cam, self._render_intrinsics).rgb
-        if self._effect is not None:
-            rgb = self._effect(rgb, self._rng, t_s)
+        from swarmscan.sim.camera_model import render_camera
+
+        rgb = render_camera(self.renderer, T_world_cam, self.intrinsics).rgb
+        if self._effects is not None:
+            rgb = self._effects.apply(rgb, t_s)
         rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
         g = float(gimbal_pitch_rad + self._gimbal_noise_rad * self._rng.standard_normal())
         return CameraFrame(drone_id=self.drone_id, seq=int(seq), t_s=float(t_s), image_rgb=rgb,
