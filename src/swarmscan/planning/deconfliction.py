@@ -99,10 +99,11 @@ def check_plans(ids: list[str], times: list[np.ndarray], positions: list[np.ndar
     for i in range(n):
         dense = _densify(positions[i], step_m)
         min_bld = min(min_bld, float(building.distance(dense).min()))
+        lo, hi = boxes[i]
         for j in range(n):
-            if j == i:
-                continue
             a = airspaces[j]
+            if j == i or np.any(lo >= a.max) or np.any(hi <= a.min):
+                continue  # the path's bounding box does not reach into that airspace
             inside = np.all((dense > a.min + 1e-6) & (dense < a.max - 1e-6), axis=1)
             if inside.any():
                 p = dense[int(np.argmax(inside))]
