@@ -125,9 +125,13 @@ def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
     return Sequence(frames, tms, truths, depths, intrinsics)
 
 
-def front_snake(x0: float, x1: float, z0: float, rows: int, row_step_m: float, distance_m: float) -> np.ndarray:
-    """Waypoints (N, 3) of a snake on the front facade (plane y = 0), bottom to top, starting at x0."""
-    pts = []
+def front_snake(x0: float, x1: float, z0: float, rows: int, row_step_m: float, distance_m: float,
+                takeoff_z_m: float | None = None) -> np.ndarray:
+    """Waypoints (N, 3) of a snake on the front facade (plane y = 0), bottom to top, starting at x0.
+
+    With ``takeoff_z_m`` the path starts with a vertical climb from that height, as a mission does.
+    """
+    pts = [] if takeoff_z_m is None else [(x0, -distance_m, takeoff_z_m)]
     for r in range(rows):
         z = z0 + r * row_step_m
         xs = (x0, x1) if r % 2 == 0 else (x1, x0)

@@ -31,7 +31,7 @@ class KalmanConfig:
     """Standard deviation of the unmodelled acceleration (white noise density, m/s^2/sqrt(Hz))."""
     velocity_obs_std_mps: float = 0.08
     """Standard deviation of one optical-flow velocity sample, per axis, m/s."""
-    height_obs_std_m: float = 0.05
+    height_obs_std_m: float = 0.15
     """Standard deviation of one height sample, metres."""
     gate_sigma: float | None = None
     """Innovation gate; None uses the 99.7 % chi-square quantile for the observation's dimension."""

@@ -49,9 +49,11 @@ class LocalizerConfig:
     """PnP RANSAC inlier threshold, pixels."""
     pnp_position_std_m: float = 0.02
     """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
-    pnp_max_rotation_jump_rad: float = np.radians(8.0)
+    pnp_max_rotation_jump_rad: float = np.radians(2.5)
     """A PnP rotation farther than this from the IMU prediction is rejected."""
-    yaw_bias_gain: float = 0.1
+    pnp_rotation_weight: float = 0.3
+    """Weight of the PnP rotation against the IMU/gimbal prediction (1 = PnP only, 0 = IMU only)."""
+    yaw_bias_gain: float = 0.005
     """Per-PnP low-pass gain of the IMU yaw-bias estimate."""
     min_parallax_rad: float = np.radians(1.5)
     """Tracks triangulated with less parallax than this do not become landmarks."""
@@ -78,6 +80,16 @@ class LocalizerConfig:
     reference is re-based to the current estimate."""
     use_height: bool = True
     """Fuse the barometric / time-of-flight height."""
+    height_offset_tau_s: float = 30.0
+    """Time constant with which the barometer's slowly drifting offset is re-estimated against the map, s."""
+    flow_scale_window_s: float = 2.0
+    """Flow displacement is compared with the map's displacement over windows this long, seconds."""
+    flow_scale_min_move_m: float = 0.8
+    """... once the drone has moved at least this far horizontally in the window, metres."""
+    flow_scale_gain: float = 0.05
+    """Low-pass gain of the optical-flow scale estimate per comparison."""
+    flow_scale_limits: tuple[float, float] = (0.8, 1.25)
+    """The flow scale estimate is kept inside these bounds."""
 
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
@@ -154,8 +166,14 @@ class DroneLocalizer:
         self._yaw_bias: float | None = None  # IMU yaw minus camera yaw, set from the first telemetry
         self._height_offset_m: float | None = None  # world z minus reported height
         self._height_rejects = 0
+        self.flow_scale = 1.0
+        """Estimated ratio reported / true optical-flow speed (horizontal), learnt against the map."""
+        self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
+        self._scale_hist: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, flow disp, map position xy)
         self._t_s: float | None = None
         self._last_att: np.ndarray | None = None
+        self._last_v_world: np.ndarray | None = None
+        self._last_height_m: float | None = None
         self._kf_pose: Pose | None = None
         self._gimbal_pitch = T_world_cam_start.yaw_pitch_roll()[1]
         self.n_frames = 0
@@ -169,19 +187,30 @@ class DroneLocalizer:
             att = np.asarray(tm.attitude_rpy_rad, float)
             if self._yaw_bias is None:
                 self._yaw_bias = _wrap(float(att[2]) - self._yaw0)
+                first_sample = True
+            else:
+                first_sample = False
             if self._t_s is None:
                 self._t_s = tm.t_s
             if tm.t_s > self._t_s:
-                self.kf.predict(tm.t_s - self._t_s)
+                dt = tm.t_s - self._t_s
+                self.kf.predict(dt)
                 self._t_s = tm.t_s
+                if self._last_v_world is not None:
+                    self._flow_disp_world += self._last_v_world[:2] * dt
             self._last_att = att
             yaw = self._yaw_est(att)
             c, s = np.cos(yaw), np.sin(yaw)
             v = np.asarray(tm.velocity_flu_mps, float)
             v_world = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+            self._last_v_world = v_world.copy()
+            v_world[:2] /= self.flow_scale
             if np.all(np.isfinite(v_world)):
+                if first_sample and self.n_frames <= 1:  # the filter starts at the first reported velocity
+                    self.kf.x[3:] = v_world
                 self.kf.update_velocity(v_world)
             if self.config.use_height and np.isfinite(tm.height_m):
+                self._last_height_m = float(tm.height_m)
                 if self._height_offset_m is None:
                     self._height_offset_m = float(self.kf.x[2] - tm.height_m)
                 if self.kf.update_height(tm.height_m + self._height_offset_m):
@@ -235,15 +264,76 @@ class DroneLocalizer:
             return none
         return True, R_wc, (-R_wc @ tvec.ravel()), mask
 
+    def _learn_flow_scale_and_height(self, c_world: np.ndarray) -> None:
+        """Compare the raw flow with the map over a few seconds (flow scale), and the barometer with the map."""
+        c = self.config
+        t = self._t_s or 0.0
+        self._scale_hist.append((t, self._flow_disp_world.copy(), c_world[:2].copy()))
+        while len(self._scale_hist) > 2 and self._scale_hist[1][0] <= t - c.flow_scale_window_s:
+            self._scale_hist.pop(0)
+        t0, f0, p0 = self._scale_hist[0]
+        if t - t0 >= c.flow_scale_window_s:
+            d_map = c_world[:2] - p0
+            d_flow = self._flow_disp_world - f0
+            if np.linalg.norm(d_map) >= c.flow_scale_min_move_m:
+                k = float(d_flow @ d_map / (d_map @ d_map))
+                lo, hi = c.flow_scale_limits
+                if lo <= k <= hi:
+                    self.flow_scale += c.flow_scale_gain * (k - self.flow_scale)
+                self._scale_hist = [self._scale_hist[-1]]
+        if self._height_offset_m is not None and self._last_height_m is not None:
+            g = min(1.0, 0.1 / c.height_offset_tau_s)  # PnP arrives at about 10 Hz
+            self._height_offset_m += g * (c_world[2] - (self._last_height_m + self._height_offset_m))
+
+    def _translation_given_rotation(self, R_wc: np.ndarray, obj: np.ndarray, img: np.ndarray,
+                                    c_guess: np.ndarray) -> np.ndarray:
+        """Camera centre (3,) that best explains 3D-2D matches for a fixed rotation (linear least squares).
+
+        With the rotation fixed (IMU-steadied), the rotation/translation ambiguity of a camera facing a nearly
+        planar wall cannot trade a small yaw error for a lateral position error.
+        """
+        R_cw = R_wc.T
+        xn = (img[:, 0] - self.intrinsics.cx) / self.intrinsics.fx
+        yn = (img[:, 1] - self.intrinsics.cy) / self.intrinsics.fy
+        RX = obj @ R_cw.T
+        n = len(obj)
+        A = np.zeros((2 * n, 3))
+        b = np.zeros(2 * n)
+        A[0::2, 0], A[0::2, 2] = -1.0, xn
+        A[1::2, 1], A[1::2, 2] = -1.0, yn
+        b[0::2] = RX[:, 0] - xn * RX[:, 2]
+        b[1::2] = RX[:, 1] - yn * RX[:, 2]
+        t_guess = -R_cw @ c_guess
+        depth = np.maximum(RX[:, 2] + t_guess[2], 0.3)
+        w = np.repeat(1.0 / depth, 2)  # normalises the algebraic error to an image error
+        t, *_ = np.linalg.lstsq(A * w[:, None], b * w, rcond=None)
+        return -R_wc @ t
+
+    def _fused_rotation(self, R_pnp: np.ndarray, R_pred: np.ndarray) -> np.ndarray:
+        """Blend of the PnP rotation and the IMU/gimbal prediction (weight ``pnp_rotation_weight`` on PnP)."""
+        from scipy.spatial.transform import Rotation
+
+        w = self.config.pnp_rotation_weight
+        if self._last_att is None or w >= 1.0:
+            return R_pnp
+        rv = Rotation.from_matrix(R_pred.T @ R_pnp).as_rotvec()
+        return R_pred @ Rotation.from_rotvec(w * rv).as_matrix()
+
+    def _learn_yaw_bias(self, R_pnp: np.ndarray) -> None:
+        if self._last_att is None:
+            return
+        x = R_pnp[:, 0]  # the camera's x axis stays horizontal: its heading gives the yaw at any pitch
+        if np.hypot(x[0], x[1]) < 0.5:
+            return
+        yaw_cam = float(np.arctan2(x[0], -x[1]))
+        meas = _wrap(float(self._last_att[2]) - yaw_cam)
+        b = self._yaw_bias or 0.0
+        self._yaw_bias = _wrap(b + self.config.yaw_bias_gain * _wrap(meas - b))
+
     def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float) -> None:
         self.R_world_cam = R_wc
-        if self._last_att is not None:
-            yaw_cam = float(np.arctan2(R_wc[1, 2], R_wc[0, 2])) if np.hypot(R_wc[0, 2], R_wc[1, 2]) > 0.3 else None
-            if yaw_cam is not None:
-                meas = _wrap(float(self._last_att[2]) - yaw_cam)
-                b = self._yaw_bias or 0.0
-                self._yaw_bias = _wrap(b + self.config.yaw_bias_gain * _wrap(meas - b))
-        self.kf.update_position(c_world, np.eye(3) * std_m ** 2)
+        if self.kf.update_position(c_world, np.eye(3) * std_m ** 2):
+            self._learn_flow_scale_and_height(c_world)
 
     # ----------------------------------------------------------------- re-finding the older map
     def _refind(self, gray: np.ndarray, T_world_cam: Pose, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -328,6 +418,7 @@ class DroneLocalizer:
         tracks = self.vo.tracks
         status = "init" if first else ("lost" if step.lost else "vo")
         n_inl = 0
+        T_vis: Pose | None = None  # the purely visual pose (PnP), used to triangulate: it keeps the map's scale
         # 1. PnP on the tracked landmarks
         has_lm = tracks.landmark >= 0
         if np.count_nonzero(has_lm) >= c.pnp_min_points:
@@ -335,7 +426,12 @@ class DroneLocalizer:
             ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[tracks.landmark[sel]], tracks.px[sel], R_pred,
                                            self.kf.position)
             if ok:
+                self._learn_yaw_bias(R_wc)
+                R_wc = self._fused_rotation(R_wc, R_pred)
+                obj_in = self.landmarks.xyz[tracks.landmark[sel[inl]]]
+                c_w = self._translation_given_rotation(R_wc, obj_in, tracks.px[sel[inl]].astype(float), c_w)
                 self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
+                T_vis = Pose(R_wc, c_w)
                 n_inl = int(np.count_nonzero(inl))
                 status = "map"
                 bad = np.zeros(len(tracks), bool)
@@ -358,8 +454,11 @@ class DroneLocalizer:
             if n_refound >= c.anchor_min_points:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
                 if ok:
+                    R_wc = self._fused_rotation(R_wc, R_pred)
+                    c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl], c_w)
                     self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m)
                     T = Pose(self.R_world_cam, self.kf.position)
+                    T_vis = Pose(R_wc, c_w)
                     found_ids, found_px = found_ids[inl], found_px[inl]
                     # younger landmarks that disagree with the corrected pose were built on drift: unlink them
                     lm_idx = np.flatnonzero(tracks.landmark >= 0)
@@ -374,11 +473,12 @@ class DroneLocalizer:
             else:
                 found_ids = found_ids[:0]
             # 3. triangulate tracks seen at the previous keyframe
+            T_tri = T_vis if T_vis is not None else T
             if self._kf_pose is not None and step.prev_kf_px is not None and len(tracks):
                 has_prev = np.isfinite(step.prev_kf_px[:, 0])
                 idx = np.flatnonzero(has_prev)
                 if idx.size:
-                    X, inv_d, par, err = triangulate(self.intrinsics, self._kf_pose, T, step.prev_kf_px[idx],
+                    X, inv_d, par, err = triangulate(self.intrinsics, self._kf_pose, T_tri, step.prev_kf_px[idx],
                                                      tracks.px[idx].astype(float))
                     track_px, track_inv = tracks.px[idx].astype(float), inv_d
                     depth = np.where(inv_d > 1e-9, 1.0 / np.maximum(inv_d, 1e-9), np.inf)
@@ -392,14 +492,14 @@ class DroneLocalizer:
                         px_i = np.round(tracks.px[gi]).astype(int)
                         rgb = frame.image_rgb[px_i[:, 1], px_i[:, 0]] if frame.image_rgb.ndim == 3 else \
                             np.repeat(gray[px_i[:, 1], px_i[:, 0], None], 3, axis=1)
-                        ids = self.landmarks.add(Xg, rgb, patches, T.t, frame.t_s)
+                        ids = self.landmarks.add(Xg, rgb, patches, T_tri.t, frame.t_s)
                         tracks.landmark[gi] = ids
                         new_xyz, new_rgb = Xg, np.asarray(rgb, np.uint8)
             # re-found landmarks become tracks (KLT follows them from now on)
             if len(found_ids):
                 tracks.add(found_px.astype(np.float32), found_ids)
                 tracks.kf_px[-len(found_ids):] = found_px.astype(np.float32)
-            self._kf_pose = T
+            self._kf_pose = T_tri
         lm_sel = np.flatnonzero(tracks.landmark >= 0)
         return PoseEstimate(
             drone_id=frame.drone_id, seq=frame.seq, t_s=frame.t_s, T_world_cam=T,
