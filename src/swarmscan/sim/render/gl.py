@@ -113,7 +113,8 @@ class GLRenderer:
 
     name = "gl"
 
-    def __init__(self, world, ctx=None, anisotropy: float = 16.0) -> None:
+    def __init__(self, world, ctx=None, anisotropy: float = 16.0, mipmaps: bool = True) -> None:
+        """``mipmaps=False`` (nearest texel, no anisotropy) exists only to show what aliasing does."""
 
         t0 = time.perf_counter()
         self.world = world
@@ -121,11 +122,11 @@ class GLRenderer:
         self._own_ctx = ctx is None
         self.gl_renderer = self.ctx.info.get("GL_RENDERER", "?")
         with self.ctx:
-            self._setup(world, anisotropy)
+            self._setup(world, anisotropy, mipmaps)
         log.info("GL renderer ready (%s): %d textures, %d draw batches in %.2f s", self.gl_renderer,
                  len(self._textures), len(self._batches), time.perf_counter() - t0)
 
-    def _setup(self, world, anisotropy: float) -> None:
+    def _setup(self, world, anisotropy: float, mipmaps: bool) -> None:
         import moderngl
 
         self.prog = self.ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
@@ -149,9 +150,12 @@ class GLRenderer:
             spec = world.texture_specs[key]
             img = world.texture_image(key)
             tex = self.ctx.texture((img.shape[1], img.shape[0]), 3, np.ascontiguousarray(img).tobytes(), alignment=1)
-            tex.build_mipmaps()
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            tex.anisotropy = min(anisotropy, max_aniso)
+            if mipmaps:
+                tex.build_mipmaps()
+                tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+                tex.anisotropy = min(anisotropy, max_aniso)
+            else:
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             tex.repeat_x = spec.tiled
             tex.repeat_y = spec.tiled
             self._textures[key] = tex
