@@ -178,7 +178,8 @@ def test_battery_drains_in_flight_as_configured():
     asyncio.run(main())
     bat = sc.drone.battery
     assert res["hover"] == pytest.approx(bat.hover_share / bat.battery_s, rel=0.02)
-    assert res["cruise"] == pytest.approx(1.0 / bat.battery_s, rel=0.1)  # includes the acceleration phase
+    assert res["cruise"] == pytest.approx(bat.drain_rate_per_s(1.0), rel=0.03)  # includes the acceleration phase
+    assert res["cruise"] > res["hover"] * 1.03
     assert abs(res["reported"] - fleet.battery_frac("a")) <= 0.011
 
 
