@@ -109,3 +109,28 @@ def test_shared_base_plan_is_deconflicted_and_stays_out_of_other_airspaces():
     for d in m.drones:
         assert d.n_sorties > 1 and max(d.sortie_lengths_m) <= 0.9 * 450.0 + 1e-6
         assert any(w.segment == "deploy" for w in d.waypoints)
+
+
+def test_snake_order_start_corner_and_return():
+    m = plan_mission(_small(resource_m=1e5, battery_s=None))
+    for d in m.drones:
+        w = d.waypoints
+        assert np.allclose(w[0].position, [d.subarea.min[0], -5.0, 0.0])  # lower-left corner, D in front
+        assert np.allclose(w[-1].position, w[0].position)  # back to the start
+        order = [x.segment for x in w]
+        first = {s: order.index(s) for s in ("takeoff", "front", "roof", "back", "return")}
+        assert first["takeoff"] < first["front"] < first["roof"] < first["back"] < first["return"]
+        front_z = [x.position[2] for x in w if x.segment == "front"]
+        back_z = [x.position[2] for x in w if x.segment == "back" and x.capture]
+        assert front_z == sorted(front_z) and back_z == sorted(back_z, reverse=True)
+        roof_y = [x.position[1] for x in w if x.segment == "roof" and x.capture]
+        assert roof_y == sorted(roof_y)  # front edge to back edge
+        first_row = [x.position[0] for x in w if x.segment == "front" and x.position[2] == front_z[0]]
+        assert first_row == sorted(first_row)  # the first row goes right
+
+
+def test_split_by_battery_keeps_one_sortie_when_it_fits():
+    m = plan_mission(_small(resource_m=1e5, battery_s=None, split_by_battery=True))
+    assert all(d.n_sorties == 1 for d in m.drones)
+    assert any("no sub-sub-areas needed" in s for s in m.messages)
+    assert m.request["n_drones"] == 3 and m.request["split_by_battery"] is True

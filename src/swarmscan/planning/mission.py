@@ -221,6 +221,8 @@ class Mission:
     """Figures of the planned-motion check: min_separation_m, min_distance_to_building_m, ..."""
     version: int = MISSION_VERSION
     """File format version."""
+    request: dict = field(default_factory=dict)
+    """The planner request as plain data, to rerun the plan."""
 
     @property
     def speed_mps(self) -> float:
@@ -236,7 +238,8 @@ class Mission:
         return {"version": self.version, "building": self.building.to_dict(),
                 "parameters": self.parameters.to_dict(), "camera": self.camera.to_dict(),
                 "speed_mps": self.speed_mps, "feasible": self.feasible, "messages": list(self.messages),
-                "deconfliction": _jsonable(self.deconfliction), "drones": [d.to_dict() for d in self.drones]}
+                "deconfliction": _jsonable(self.deconfliction), "request": _jsonable(self.request),
+                "drones": [d.to_dict() for d in self.drones]}
 
     @staticmethod
     def from_dict(d: dict) -> Mission:
@@ -246,7 +249,7 @@ class Mission:
             return Mission(Box3.from_dict(d["building"]), PlanParameters.from_dict(d["parameters"]),
                            CameraIntrinsics.from_dict(d["camera"]), [DronePlan.from_dict(x) for x in d["drones"]],
                            bool(d.get("feasible", True)), list(d.get("messages", [])), dict(d.get("deconfliction", {})),
-                           int(d["version"]))
+                           int(d["version"]), dict(d.get("request", {})))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise

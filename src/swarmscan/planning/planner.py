@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -100,6 +100,15 @@ class PlanRequest:
         if self.resource_m is not None:
             return _pos("trajectory resource", self.resource_m)
         return _pos("speed", self.speed_mps) * _pos("battery time", self.battery_s)
+
+
+def request_to_dict(req: PlanRequest) -> dict:
+    """The request as plain JSON data (saved in mission.json so a plan can be rerun)."""
+    d = {f.name: getattr(req, f.name) for f in fields(req)}
+    d["building"] = req.building.to_dict()
+    d["camera"] = req.camera.to_dict() if req.camera is not None else None
+    d["base_m"] = list(req.base_m) if req.base_m is not None else None
+    return d
 
 
 def _pos(name: str, v) -> float:
@@ -211,11 +220,12 @@ def _build_drone(req: PlanRequest, geo: ScanGeometry, sub: Box3, pad: np.ndarray
                  budget_m: float) -> _Built:
     grid = make_grid(sub, req.building, geo)
     x_range = (float(sub.min[0]), float(sub.max[0]))
-    if req.split_by_battery:
+    pts = single_sortie(grid, pad, x_range, z_transit_m)
+    length = path_length_m(pts)
+    if req.split_by_battery and length > budget_m:  # split only what one battery cannot cover
         sp = plan_sorties(grid, pad, x_range, z_transit_m, budget_m)
         return _Built(sp.sorties, sp.lengths_m, (sp.W_f_m, sp.W_r_m, sp.W_b_m))
-    pts = single_sortie(grid, pad, x_range, z_transit_m)
-    return _Built([pts], [path_length_m(pts)], (None, None, None))
+    return _Built([pts], [length], (None, None, None))
 
 
 def _advice(req: PlanRequest, geo: ScanGeometry, worst_m: float, resource_m: float) -> list[str]:
@@ -300,7 +310,7 @@ def plan_mission(req: PlanRequest) -> Mission:
         messages.append("camera yaw A != 0: footprints and overlaps are computed for A = 0")
     grid0 = make_grid(subareas[0], req.building, geo)
     size = req.building.size
-    W = built[0].W
+    W = next((b.W for b in built if b.W[0] is not None), built[0].W)
     params = PlanParameters(
         n_drones=n, D_m=req.distance_m, H_m=grid0.H_m, H_max_m=geo.H_max_m, H_roof_m=grid0.H_roof_m,
         capture_spacing_m=grid0.spacing_m, capture_spacing_roof_m=grid0.spacing_roof_m, A_deg=req.yaw_offset_deg,
@@ -314,7 +324,9 @@ def plan_mission(req: PlanRequest) -> Mission:
         battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0)
     deconf = report.to_dict()
     deconf["limit_m"] = sep
-    mission = Mission(req.building, params, camera, plans, feasible, messages, deconf)
+    if req.split_by_battery and W[0] is None:
+        messages.append("every drone's whole snake fits one battery: no sub-sub-areas needed")
+    mission = Mission(req.building, params, camera, plans, feasible, messages, deconf, request=request_to_dict(req))
     log.info("planned %d drone(s): longest sortie %.0f m of %.0f m allowed, min separation %.2f m", n, worst, budget,
              report.min_separation_m)
     return mission
