@@ -22,6 +22,21 @@ def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[tuple[np.ndarray, np.ndar
     return edges
 
 
+def _runs(mask: np.ndarray, sortie: np.ndarray) -> list[np.ndarray]:
+    """Index arrays of the contiguous stretches where ``mask`` holds and the sortie does not change."""
+    out, cur = [], []
+    for k in range(len(mask)):
+        if mask[k] and (not cur or sortie[k] == sortie[cur[-1]]):
+            cur.append(k)
+            continue
+        if cur:
+            out.append(np.array(cur))
+        cur = [k] if mask[k] else []
+    if cur:
+        out.append(np.array(cur))
+    return out
+
+
 def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
     """PNG bytes of a 2x2 figure: 3D view, front facade (x-z), roof (x-y), back facade (x-z)."""
     import matplotlib
@@ -44,11 +59,13 @@ def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
         pos = d.positions
         cap = np.array([w.capture for w in d.waypoints])
         seg = np.array([w.segment for w in d.waypoints])
+        sortie = np.array([w.sortie for w in d.waypoints])
         ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=c, lw=0.8, label=d.id if n <= 12 else None)
         for ax, part, (i, j) in ((ax_f, "front", (0, 2)), (ax_r, "roof", (0, 1)), (ax_b, "back", (0, 2))):
             m = seg == part
             if m.any():
-                ax.plot(pos[m, i], pos[m, j], color=c, lw=0.8)
+                for run in _runs(m, sortie):  # one line per contiguous stretch, never across sorties
+                    ax.plot(pos[run, i], pos[run, j], color=c, lw=0.8)
                 mc = m & cap
                 ax.plot(pos[mc, i], pos[mc, j], ".", color=c, ms=2.5)
         for s in (d.subarea.min[0], d.subarea.max[0]):
