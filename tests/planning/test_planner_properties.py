@@ -32,7 +32,8 @@ def requests(draw, split=False):
     limit = min((1 - overlap) * a, size[0] / (2 * n))
     gap = draw(st.floats(0.05, 0.95)) * limit
     resource = draw(st.floats(200, 3000)) if split else 1e6
-    return PlanRequest(Box3.from_size(size), n, speed_mps=draw(st.floats(0.5, 8)), distance_m=D, overlap=overlap,
+    origin = (draw(st.floats(-50, 50)), draw(st.floats(-50, 50)), draw(st.floats(0, 10)))
+    return PlanRequest(Box3.from_size(size, origin), n, speed_mps=draw(st.floats(0.5, 8)), distance_m=D, overlap=overlap,
                        resource_m=resource, gap_m=gap, hfov_deg=hfov, vfov_deg=vfov, split_by_battery=split)
 
 
@@ -76,7 +77,7 @@ def test_facade_waypoints_keep_distance_d_and_rows_are_h_apart(req):
     for d in m.drones:
         for w in d.waypoints:
             if w.segment == "front":
-                assert w.position[1] == np.float64(b.min[1] - D) or abs(w.position[1] - (b.min[1] - D)) < 1e-9
+                assert abs(w.position[1] - (b.min[1] - D)) < 1e-9
                 assert abs(w.yaw_deg - 90.0) < 1e-9 and w.pitch_deg == 0.0
             elif w.segment == "back":
                 assert abs(w.position[1] - (b.max[1] + D)) < 1e-9
