@@ -73,7 +73,7 @@ def summary_lines(mission) -> list[str]:
     sep = dc.get("min_separation_m")
     lines.append(f"H = {p.H_m:.2f} m (max {p.H_max_m:.2f}), capture every {p.capture_spacing_m:.2f} m, footprint "
                  f"{p.footprint_m[0]:.2f} x {p.footprint_m[1]:.2f} m ({p.footprint_model}); min separation "
-                 + (f"{sep:.2f} m" if sep is not None else "n/a (one drone)")
+                 + (f"{sep:.2f} m" if sep is not None and math.isfinite(sep) else "n/a (one drone)")
                  + f", min distance to building {dc.get('min_distance_to_building_m', math.nan):.2f} m")
     if p.split_by_battery:
         lines.append(f"sub-sub-areas: W_f = {p.W_f_m:.2f} m, W_r = {p.W_r_m:.2f} m, W_b = {p.W_b_m:.2f} m")
