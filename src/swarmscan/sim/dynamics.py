@@ -14,6 +14,7 @@ nose *down*, positive roll is right side down. Camera angles follow :mod:`swarms
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,6 +86,11 @@ def R_world_body(yaw_rad: float, pitch_rad: float, roll_rad: float) -> np.ndarra
     return Rz(yaw_rad) @ Ry @ Rx
 
 
+def _clamp(x: float, lo: float, hi: float) -> float:
+    """Scalar clip without numpy's per-call overhead (the physics loop calls it ~10 times a step)."""
+    return lo if x < lo else hi if x > hi else x
+
+
 def wrap_angle(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return float((a + np.pi) % (2.0 * np.pi) - np.pi)
@@ -141,13 +147,14 @@ class MultirotorModel:
     def clip_command(self, v_world_mps: np.ndarray, yaw_rate_radps: float) -> tuple[np.ndarray, float]:
         """Apply the autopilot's speed and yaw-rate limits to a world-frame velocity command."""
         c = self.config
-        v = np.asarray(v_world_mps, dtype=float).copy()
-        h = np.hypot(v[0], v[1])
+        v = np.array(v_world_mps, dtype=float)
+        h = math.hypot(v[0], v[1])
         if h > c.max_speed_mps:
             v[:2] *= c.max_speed_mps / h
-        v[2] = np.clip(v[2], -c.max_vertical_speed_mps, c.max_vertical_speed_mps)
-        w_max = np.radians(c.max_yaw_rate_dps)
-        return v, float(np.clip(yaw_rate_radps, -w_max, w_max))
+        vz_max = c.max_vertical_speed_mps
+        v[2] = _clamp(float(v[2]), -vz_max, vz_max)
+        w_max = math.radians(c.max_yaw_rate_dps)
+        return v, _clamp(float(yaw_rate_radps), -w_max, w_max)
 
     def step(self, s: DroneState, v_cmd_world_mps: np.ndarray, yaw_rate_cmd_radps: float,
              gimbal_cmd_rad: float, wind_mps: np.ndarray, dt_s: float) -> None:
@@ -164,14 +171,14 @@ class MultirotorModel:
             return
         v_cmd, w_cmd = self.clip_command(v_cmd_world_mps, yaw_rate_cmd_radps)
         # yaw-rate loop
+        w_max = math.radians(c.max_yaw_rate_dps)
         s.yaw_rate_radps += (w_cmd - s.yaw_rate_radps) * min(1.0, dt_s / c.yaw_tau_s)
-        s.yaw_rate_radps = float(np.clip(s.yaw_rate_radps, -np.radians(c.max_yaw_rate_dps),
-                                         np.radians(c.max_yaw_rate_dps)))
+        s.yaw_rate_radps = _clamp(s.yaw_rate_radps, -w_max, w_max)
         s.yaw_rad = wrap_angle(s.yaw_rad + s.yaw_rate_radps * dt_s)
         # velocity loop: what the props are asked to produce (beyond hovering against gravity)
         err = v_cmd - s.velocity_mps
         a_ctrl = err / c.velocity_tau_s + c.velocity_integral_per_s2 * s.velocity_error_integral
-        n = np.linalg.norm(a_ctrl)
+        n = math.sqrt(a_ctrl[0] ** 2 + a_ctrl[1] ** 2 + a_ctrl[2] ** 2)
         if n > c.max_accel_mps2:
             a_ctrl *= c.max_accel_mps2 / n
         else:  # integrate only when not saturated (anti-windup)
@@ -187,10 +194,11 @@ class MultirotorModel:
             s.velocity_mps[:] = 0.0
         v_prev = s.velocity_mps.copy()
         s.velocity_mps += a * dt_s
-        h = np.hypot(s.velocity_mps[0], s.velocity_mps[1])
+        h = math.hypot(s.velocity_mps[0], s.velocity_mps[1])
         if h > c.max_speed_mps:  # the autopilot's speed limiter brakes whatever the wind or the loop do
             s.velocity_mps[:2] *= c.max_speed_mps / h
-        s.velocity_mps[2] = np.clip(s.velocity_mps[2], -c.max_vertical_speed_mps, c.max_vertical_speed_mps)
+        vz_max = c.max_vertical_speed_mps
+        s.velocity_mps[2] = _clamp(float(s.velocity_mps[2]), -vz_max, vz_max)
         a = (s.velocity_mps - v_prev) / dt_s
         s.position_m += s.velocity_mps * dt_s
         s.accel_mps2[:] = a
@@ -198,20 +206,22 @@ class MultirotorModel:
             s.position_m[2] = self.ground_z_m
             s.velocity_mps[:] = 0.0
         # attitude from the thrust direction (the control acceleration tilts the drone)
-        a_body = Rz(s.yaw_rad).T @ a_ctrl
-        up = GRAVITY_MPS2 + a_body[2]
-        s.pitch_rad = float(np.arctan2(a_body[0], up))
-        s.roll_rad = float(np.arctan2(-a_body[1], up))
+        cy, sy = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        a_fwd = cy * a_ctrl[0] + sy * a_ctrl[1]
+        a_left = -sy * a_ctrl[0] + cy * a_ctrl[1]
+        up = GRAVITY_MPS2 + float(a_ctrl[2])
+        s.pitch_rad = math.atan2(a_fwd, up)
+        s.roll_rad = math.atan2(-a_left, up)
 
     def _step_gimbal_and_jitter(self, s: DroneState, gimbal_cmd_rad: float, dt_s: float) -> None:
         c = self.config
-        target = float(np.clip(gimbal_cmd_rad, np.radians(c.gimbal_min_deg), np.radians(c.gimbal_max_deg)))
-        max_step = np.radians(c.gimbal_rate_dps) * dt_s
-        s.gimbal_pitch_rad += float(np.clip(target - s.gimbal_pitch_rad, -max_step, max_step))
+        target = _clamp(float(gimbal_cmd_rad), math.radians(c.gimbal_min_deg), math.radians(c.gimbal_max_deg))
+        max_step = math.radians(c.gimbal_rate_dps) * dt_s
+        s.gimbal_pitch_rad += _clamp(target - s.gimbal_pitch_rad, -max_step, max_step)
         if c.jitter_std_deg > 0 and s.armed:
-            a = np.exp(-dt_s / c.jitter_tau_s)
-            std = np.radians(c.jitter_std_deg)
-            s.jitter_rad = a * s.jitter_rad + std * np.sqrt(1 - a * a) * self._rng.standard_normal(3)
+            a = math.exp(-dt_s / c.jitter_tau_s)
+            std = math.radians(c.jitter_std_deg)
+            s.jitter_rad = a * s.jitter_rad + std * math.sqrt(1 - a * a) * self._rng.standard_normal(3)
         elif not s.armed:
             s.jitter_rad[:] = 0.0
 

@@ -401,11 +401,11 @@ class SimFleet:
             _, v, w = core.pending.popleft()
             core.cmd_v_flu, core.cmd_yaw_rate, core.last_cmd_step = v, w, step
         if core.mode == "takeoff":
-            vz = float(np.clip(1.5 * (core.takeoff_target_z - s.position_m[2]), 0.05, d.takeoff_speed_mps))
+            vz = min(max(1.5 * float(core.takeoff_target_z - s.position_m[2]), 0.05), d.takeoff_speed_mps)
             return np.array([0.0, 0.0, vz]), 0.0
         if core.mode == "landing":
             h = s.position_m[2] - self.ground_z_m
-            return np.array([0.0, 0.0, -float(np.clip(h, 0.2, d.land_speed_mps))]), 0.0
+            return np.array([0.0, 0.0, -min(max(float(h), 0.2), d.land_speed_mps)]), 0.0
         if core.mode == "flying" and step - core.last_cmd_step <= self._timeout_steps:
             return Rz(s.yaw_rad) @ core.cmd_v_flu, core.cmd_yaw_rate
         return np.zeros(3), 0.0

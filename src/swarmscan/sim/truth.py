@@ -7,7 +7,7 @@ Only the simulator and :mod:`swarmscan.evaluation` may import this module; estim
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,11 +51,25 @@ class TruthEvent:
     detail: str = ""
 
 
-@dataclass
 class _Track:
-    t_s: list = field(default_factory=list)
-    pos: list = field(default_factory=list)
-    yaw: list = field(default_factory=list)
+    """Growing (N, 5) float64 buffer of t, x, y, z, yaw: ~40 bytes a step instead of a Python object each."""
+
+    def __init__(self) -> None:
+        self._buf = np.empty((1024, 5))
+        self.n = 0
+
+    def append(self, t_s: float, p: np.ndarray, yaw: float) -> None:
+        if self.n == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
+        row = self._buf[self.n]
+        row[0] = t_s
+        row[1:4] = p
+        row[4] = yaw
+        self.n += 1
+
+    @property
+    def data(self) -> np.ndarray:
+        return self._buf[: self.n]
 
 
 class SimTruth:
@@ -101,10 +115,10 @@ class SimTruth:
         c = self.config
         ids = sorted(positions)
         for did in ids:
-            tr = self._tracks.setdefault(did, _Track())
-            tr.t_s.append(t_s)
-            tr.pos.append(np.array(positions[did], dtype=float))
-            tr.yaw.append(float(yaws[did]))
+            tr = self._tracks.get(did)
+            if tr is None:
+                tr = self._tracks[did] = _Track()
+            tr.append(t_s, positions[did], yaws[did])
             if not airborne[did]:
                 continue
             p = positions[did]
@@ -183,12 +197,13 @@ class SimTruth:
         tr = self._tracks.get(drone_id)
         if tr is None:
             raise KeyError(f"unknown drone {drone_id!r}")
-        return np.asarray(tr.t_s, float), np.asarray(tr.pos, float).reshape(-1, 3)
+        d = tr.data
+        return d[:, 0].copy(), d[:, 1:4].copy()
 
     def yaw_trajectory(self, drone_id: str) -> tuple[np.ndarray, np.ndarray]:
         """True body yaw at every physics step: times (N,) s and yaw (N,) rad."""
-        tr = self._tracks[drone_id]
-        return np.asarray(tr.t_s, float), np.asarray(tr.yaw, float)
+        d = self._tracks[drone_id].data
+        return d[:, 0].copy(), d[:, 4].copy()
 
     def path_length_m(self, drone_id: str) -> float:
         _, p = self.trajectory(drone_id)
