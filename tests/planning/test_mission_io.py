@@ -134,3 +134,18 @@ def test_split_by_battery_keeps_one_sortie_when_it_fits():
     assert all(d.n_sorties == 1 for d in m.drones)
     assert any("no sub-sub-areas needed" in s for s in m.messages)
     assert m.request["n_drones"] == 3 and m.request["split_by_battery"] is True
+
+
+def test_waypoint_pose_faces_the_facade_and_position_at_interpolates():
+    m = plan_mission(_small(resource_m=1e5, battery_s=None))
+    d = m.drones[0]
+    front = next(w for w in d.waypoints if w.segment == "front")
+    back = next(w for w in d.waypoints if w.segment == "back")
+    roof = next(w for w in d.waypoints if w.segment == "roof" and w.capture)
+    assert np.allclose(front.T_world_cam.R[:, 2], [0, 1, 0], atol=1e-12)  # optical axis towards the front wall
+    assert np.allclose(back.T_world_cam.R[:, 2], [0, -1, 0], atol=1e-12)
+    assert np.allclose(roof.T_world_cam.R[:, 2], [0, 0, -1], atol=1e-12)  # nadir
+    w0, w1 = d.waypoints[1], d.waypoints[2]
+    mid = d.position_at(0.5 * (w0.t + w1.t))
+    assert np.allclose(mid, 0.5 * (w0.position + w1.position))
+    assert np.allclose(d.position_at(-10.0), d.waypoints[0].position)

@@ -33,8 +33,9 @@ def requests(draw, split=False):
     gap = draw(st.floats(0.05, 0.95)) * limit
     resource = draw(st.floats(200, 3000)) if split else 1e6
     origin = (draw(st.floats(-50, 50)), draw(st.floats(-50, 50)), draw(st.floats(0, 10)))
-    return PlanRequest(Box3.from_size(size, origin), n, speed_mps=draw(st.floats(0.5, 8)), distance_m=D, overlap=overlap,
-                       resource_m=resource, gap_m=gap, hfov_deg=hfov, vfov_deg=vfov, split_by_battery=split)
+    return PlanRequest(Box3.from_size(size, origin), n, speed_mps=draw(st.floats(0.5, 8)), distance_m=D,
+                       overlap=overlap, resource_m=resource, gap_m=gap, hfov_deg=hfov, vfov_deg=vfov,
+                       split_by_battery=split)
 
 
 def _captures(mission, segment):

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import ConfigError, InputDataError
-from swarmscan.geometry import Box3, CameraIntrinsics
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 
 MISSION_VERSION = 1
 SEGMENTS = ("takeoff", "deploy", "front", "roof", "back", "return")
@@ -52,6 +52,11 @@ class Waypoint:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(3))
+
+    @property
+    def T_world_cam(self) -> Pose:
+        """Planned camera pose at this waypoint (OpenCV camera frame, yaw/pitch convention of geometry.se3)."""
+        return Pose.from_yaw_pitch(self.position, math.radians(self.yaw_deg), math.radians(self.pitch_deg))
 
     def to_dict(self) -> dict:
         return {"t": round(float(self.t), 4), "position": [round(float(v), 4) for v in self.position],
@@ -181,6 +186,11 @@ class DronePlan:
     @property
     def n_images(self) -> int:
         return sum(1 for w in self.waypoints if w.capture)
+
+    def position_at(self, t_s: float) -> np.ndarray:
+        """Planned position (3,) at mission time ``t_s`` (straight legs; held before the start and after the end)."""
+        t, p = self.times_s, self.positions
+        return np.array([np.interp(t_s, t, p[:, k]) for k in range(3)])
 
     @property
     def n_sorties(self) -> int:
