@@ -19,15 +19,19 @@ BACKENDS = ("auto", "gl", "raycast")
 __all__ = ["BACKENDS", "RenderResult", "Renderer", "make_renderer"]
 
 
-def make_renderer(world, backend: str = "auto") -> Renderer:
-    """A renderer for ``world``: ``gl`` (moderngl EGL), ``raycast`` (trimesh + embree), ``auto`` (GL, else ray cast)."""
+def make_renderer(world, backend: str = "auto", anisotropy: float = 16.0) -> Renderer:
+    """A renderer for ``world``: ``gl`` (moderngl EGL), ``raycast`` (trimesh + embree), ``auto`` (GL, else ray cast).
+
+    ``anisotropy`` (GL only): 16 keeps grazing views sharp (about twice the corners of plain trilinear
+    filtering there); 1 renders roughly twice as fast on llvmpipe.
+    """
     if backend not in BACKENDS:
         raise RenderError(f"unknown renderer backend '{backend}' (choose from {', '.join(BACKENDS)})")
     if backend in ("auto", "gl"):
         try:
             from swarmscan.sim.render.gl import GLRenderer
 
-            r = GLRenderer(world)
+            r = GLRenderer(world, anisotropy=anisotropy)
             log.info("renderer: OpenGL via moderngl/EGL on %s", r.gl_renderer)
             return r
         except (RenderError, DependencyMissingError) as exc:
