@@ -142,3 +142,27 @@ def test_frames_with_the_real_world_and_renderer():
     assert img.shape == (120, 160, 3)
     assert img.std() > 10  # textured facade, not a blank image
     assert not np.array_equal(frames[0].image_rgb, frames[1].image_rgb)  # noise and motion differ per frame
+
+
+def test_yaw_rate_and_command_timeout():
+    f = _fleet()
+    d = f.drones["d0"]
+
+    async def main():
+        await d.connect()
+        await d.takeoff()
+        y0 = f.true_state("d0").yaw_rad
+        for _ in range(10):  # 2 s at 0.3 rad/s
+            await d.next_frame()
+            await d.send_velocity_flu(np.array([1.0, 0.0, 0.0]), 0.3)
+        dyaw = f.true_state("d0").yaw_rad - y0
+        speed_cmd = f.true_state("d0").horizontal_speed_mps
+        for _ in range(15):  # 3 s without commands: the autopilot stops after the timeout and hovers
+            await d.next_frame()
+        speed_after = f.true_state("d0").horizontal_speed_mps
+        await f.close()
+        return dyaw, speed_cmd, speed_after
+
+    dyaw, v_cmd, v_after = asyncio.run(main())
+    assert dyaw == pytest.approx(0.3 * 2.0, abs=0.12)
+    assert v_cmd > 0.7 and v_after < 0.35  # residual: wind gusts the hover loop is still rejecting

@@ -258,3 +258,51 @@ def test_bad_fleet_arguments():
         SimFleet(sc, None, FakeRenderer(), STARTS, mode="fast")
     with pytest.raises(ConfigError):
         SimFleet(sc, None, FakeRenderer(), {})
+
+
+def test_empty_battery_forces_a_landing_and_ends_the_stream():
+    sc = _scenario(drone={**load_scenario("small").to_dict()["drone"], "battery_s": 12.0})
+    fleet = SimFleet(sc, None, FakeRenderer(), {"a": STARTS["a"]})
+    d = fleet.drones["a"]
+
+    async def main():
+        await d.connect()
+        await d.takeoff()
+        n = 0
+        while await d.next_frame() is not None:
+            n += 1
+            await d.send_velocity_flu(np.array([0.5, 0.0, 0.0]), 0.0)
+        return n
+
+    n = asyncio.run(main())
+    kinds = [e.kind for e in fleet.truth.events]
+    assert "battery_empty" in kinds and kinds.index("battery_empty") < kinds.index("landed")
+    assert fleet.battery_frac("a") == 0.0 and not fleet.is_airborne("a")
+    assert 20 < n < 120  # flew until the charge ran out (~12-15 s at 5 fps), then descended
+
+
+def test_lockstep_stall_is_reported(caplog):
+    """A connected drone whose task never asks for frames holds the clock; the fleet says which."""
+    import swarmscan.sim.fleet as fleet_mod
+
+    sc = _scenario()
+    fleet = SimFleet(sc, None, FakeRenderer(), {"a": STARTS["a"], "b": STARTS["b"]})
+    old = fleet_mod._STALL_WARN_S
+    fleet_mod._STALL_WARN_S = 0.05
+
+    async def main():
+        await fleet.drones["b"].connect()  # b is connected but nobody flies it
+        a = fleet.drones["a"]
+        await a.connect()
+        try:
+            await asyncio.wait_for(a.takeoff(), 0.3)
+        except TimeoutError:
+            return "stalled"
+        return "flew"
+
+    try:
+        with caplog.at_level("WARNING", logger="swarmscan.sim.fleet"):
+            assert asyncio.run(main()) == "stalled"
+    finally:
+        fleet_mod._STALL_WARN_S = old
+    assert any("stuck" in r.message and "b" in r.message for r in caplog.records)

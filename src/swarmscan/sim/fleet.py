@@ -54,6 +54,7 @@ MODES = ("lockstep", "realtime")
 _TAKEOFF_TIMEOUT_S = 60.0
 _LAND_TIMEOUT_S = 300.0
 _TELEMETRY_BUFFER = 100_000
+_STALL_WARN_S = 20.0
 
 
 @dataclass
@@ -226,7 +227,12 @@ class SimFleet:
             self._schedule_advance()
         else:
             self._ensure_realtime_task()
-        return await fut
+        try:
+            return await fut
+        except asyncio.CancelledError:  # the caller gave up waiting: it no longer waits
+            if core.frame_waiter is fut:
+                core.frame_waiter = None
+            raise
 
     def _drain(self, drone_id: str) -> list[Telemetry]:
         core = self._cores[drone_id]
@@ -331,7 +337,12 @@ class SimFleet:
             self._schedule_advance()
         else:
             self._ensure_realtime_task()
-        await fut
+        try:
+            await fut
+        except asyncio.CancelledError:  # the caller gave up waiting (the autopilot carries on)
+            if core.event_waiter is not None and core.event_waiter[1] is fut:
+                core.event_waiter = None
+            raise
 
     def _end_stream(self, core: _DroneSim) -> None:
         core.stream_ended = True
@@ -366,14 +377,25 @@ class SimFleet:
         if self._can_advance():
             self._schedule_advance()
 
+    def _busy(self) -> list[str]:
+        return [c.drone_id for c in self._cores.values() if c.active and not c.waiting]
+
     def _warn_stall(self) -> None:
+        """The clock waits for busy drones; that is normal for a moment, suspicious if it lasts (a deadlock)."""
         step = self.clock.step_index
         if self._stall_warned_step == step:
             return
         self._stall_warned_step = step
-        busy = [c.drone_id for c in self._cores.values() if c.active and not c.waiting]
-        log.debug("lock-step clock waits at t=%.2f s for drone(s) %s to call next_frame()", self.clock.t_s,
-                  ", ".join(busy))
+        log.debug("lock-step clock waits at t=%.2f s for drone(s) %s", self.clock.t_s, ", ".join(self._busy()))
+        asyncio.get_running_loop().call_later(_STALL_WARN_S, self._check_stall, step)
+
+    def _check_stall(self, step: int) -> None:
+        if self._closed or self.clock.step_index != step or not self._has_waiters() or self._can_advance():
+            return
+        log.warning("lock-step clock stuck at t=%.2f s for %.0f s: drone(s) %s hold it (connected, not waiting in "
+                    "next_frame/takeoff/land); fly each drone from its own task, or land()/close() it",
+                    self.clock.t_s, _STALL_WARN_S, ", ".join(self._busy()))
+        asyncio.get_running_loop().call_later(_STALL_WARN_S, self._check_stall, step)
 
     def _ensure_realtime_task(self) -> None:
         if self._realtime_task is None and not self._closed:
@@ -428,7 +450,7 @@ class SimFleet:
         tel_tick = self._telemetry_ticker.is_tick(step)
         for core in self._cores.values():
             self._transitions(core, step, t)
-            if tel_tick and not core.closed:
+            if tel_tick and core.connected and not core.closed:
                 core.telemetry.append(core.sensor.sample(t, core.state, core.battery.frac))
             if frame_tick and core.frame_waiter is not None:
                 self._deliver_frame(core)
