@@ -108,3 +108,15 @@ def test_plan_fov_out_of_range_writes_nothing(tmp_path, capsys):
     out = tmp_path / "never"
     assert run(["-q", *PLAN_CONTRACT, "--hfov-deg", "0", "--out", str(out)]) == 2
     assert not out.exists() and capsys.readouterr().err.count("\n") == 1
+
+
+def test_params_largest_distance_for_a_resolution(capsys):
+    argv = ["-q", "params", "--building", "100x50x30", "--drones", "2", "--resource", "1200", "--distance", "10",
+            "--image-width", "640", "--gsd-mm", "20", "--json"]
+    assert run(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    fx = 320.0  # 640 px over a 90 deg HFOV
+    assert out["gsd_mm_per_px"] == pytest.approx(1000 * 10 / fx)
+    assert out["max_distance_for_gsd_m"] == pytest.approx(0.020 * fx)
+    assert run(["-q", "params", "--building", "100x50x30", "--drones", "2", "--resource", "1200", "--distance", "10",
+                "--gsd-mm", "20"]) == 2

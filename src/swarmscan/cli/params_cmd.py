@@ -25,7 +25,12 @@ def _camera_fovs(args: argparse.Namespace) -> tuple[float, float, float | None]:
     for name, v in (("--hfov-deg", args.hfov_deg), ("--vfov-deg", args.vfov_deg)):
         if not (0.0 < v < 180.0):
             raise ConfigError(f"{name} {v:g} must be inside (0, 180) degrees")
-    return math.radians(args.hfov_deg), math.radians(args.vfov_deg), None
+    hfov = math.radians(args.hfov_deg)
+    if args.image_width is not None:
+        if not (args.image_width > 0):
+            raise ConfigError(f"--image-width {args.image_width} must be a positive number of pixels")
+        return hfov, math.radians(args.vfov_deg), args.image_width / 2.0 / math.tan(hfov / 2.0)
+    return hfov, math.radians(args.vfov_deg), None
 
 
 def resource_from_args(args: argparse.Namespace) -> float:
@@ -98,9 +103,11 @@ def run(args: argparse.Namespace) -> int:
         inv["feasible"] = out["overlap"] >= target
         inv["advice"] = fm.feasibility_advice(req, target, args.speed_mps)
         out["inverse"] = inv
+    if fx is not None:
+        out["gsd_mm_per_px"] = 1000.0 * args.distance / fx
     if args.gsd_mm is not None:
         if fx is None:
-            raise ConfigError("--gsd-mm needs --intrinsics fx,fy,width,height (pixels) to know the resolution")
+            raise ConfigError("--gsd-mm needs the resolution: --image-width PIXELS or --intrinsics fx,fy,width,height")
         out["max_distance_for_gsd_m"] = fm.max_distance_for_resolution(args.gsd_mm / 1000.0, fx)
     if args.json:
         sys.stdout.write(json.dumps(out, indent=2) + "\n")
@@ -139,6 +146,8 @@ def _human(out: dict) -> str:
             lines.append(f"  smallest D reaching it: {inv['min_distance_m']:.2f} m")
         for tip in inv["advice"]:
             lines.append(f"  - {tip}")
+    if "gsd_mm_per_px" in out:
+        lines.append(f"resolution on the wall at D: {out['gsd_mm_per_px']:.1f} mm per pixel")
     if "max_distance_for_gsd_m" in out:
         lines.append(f"largest D for the wanted resolution: {out['max_distance_for_gsd_m']:.1f} m")
     return "\n".join(lines) + "\n"
@@ -174,6 +183,7 @@ def register(subparsers) -> None:
                    help="turns -> H: paper (Table 2: H=(x+y+z)/turns, default) or rows (H=(2z+y)/turns)")
     p.add_argument("--target-overlap", type=float, help="inverse questions for this overlap (0..1)")
     p.add_argument("--target-quality", choices=("high", "average", "low"), help="inverse questions for a quality")
+    p.add_argument("--image-width", type=int, help="image width in pixels (with the FOVs: gives the resolution)")
     p.add_argument("--gsd-mm", type=float, help="wanted resolution on the wall, mm per pixel (gives the largest D)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
