@@ -149,3 +149,11 @@ def test_waypoint_pose_faces_the_facade_and_position_at_interpolates():
     mid = d.position_at(0.5 * (w0.t + w1.t))
     assert np.allclose(mid, 0.5 * (w0.position + w1.position))
     assert np.allclose(d.position_at(-10.0), d.waypoints[0].position)
+
+
+def test_parameter_aliases_in_object_and_json(tmp_path):
+    m = plan_mission(_small(distance_m=6.0, resource_m=1e5, battery_s=None))
+    assert m.parameters.distance_m == 6.0 and m.parameters.gap_m == 2.0 and m.parameters.row_step_m == m.parameters.H_m
+    raw = json.loads(save_mission(m, tmp_path / "m.json").read_text())["parameters"]
+    assert raw["distance_m"] == 6.0 and raw["D_m"] == 6.0 and raw["speed_mps"] == 1.0
+    assert load_mission(tmp_path / "m.json").parameters == m.parameters

@@ -133,8 +133,24 @@ class PlanParameters:
     battery_swap_s: float = 0.0
     """Time on the ground between two sorties of a drone."""
 
+    @property
+    def distance_m(self) -> float:
+        """Alias of ``D_m`` under the project's unit-suffix naming."""
+        return self.D_m
+
+    @property
+    def gap_m(self) -> float:
+        """Alias of ``G_m``."""
+        return self.G_m
+
+    @property
+    def row_step_m(self) -> float:
+        """Alias of ``H_m``."""
+        return self.H_m
+
     def to_dict(self) -> dict:
         d = asdict(self)
+        d.update(distance_m=self.D_m, gap_m=self.G_m, row_step_m=self.H_m)  # aliases for dict readers
         d["footprint_m"] = list(self.footprint_m)
         d["footprint_roof_m"] = list(self.footprint_roof_m)
         return d
