@@ -194,3 +194,18 @@ def test_paper_footprint_leaves_gaps_for_a_real_camera():
         seen_share[model] = seen.mean()
     assert seen_share["pinhole"] == 1.0
     assert seen_share["paper"] < 0.9
+
+
+def test_oblique_roof_camera_still_covers_the_roof():
+    import pytest
+
+    for R in (-90.0, -60.0, -45.0):
+        m = plan_mission(PlanRequest(Box3.from_size((40, 25, 20)), 2, 1.0, 8.0, overlap=0.3, resource_m=1e6,
+                                     gap_m=1.0, roof_pitch_deg=R))
+        roof = np.array([[x, y, 20.0] for x in np.linspace(0, 40, 41) for y in np.linspace(0, 25, 26)])
+        seen = np.zeros(len(roof), bool)
+        for w in _captures(m, "roof"):
+            assert w.pitch_deg == R
+            seen |= _visible(m.camera, w, roof)
+        assert seen.all(), f"R = {R}: {(~seen).sum()} roof points unseen"
+        assert m.deconfliction["min_distance_to_building_m"] == pytest.approx(8.0)
