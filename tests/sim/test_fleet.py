@@ -91,6 +91,8 @@ def test_lockstep_is_deterministic_whatever_the_scheduling():
     for d in STARTS:
         assert np.array_equal(tr1[d][0], tr2[d][0]) and np.array_equal(tr1[d][1], tr2[d][1])
     assert f1.truth.min_separation_m() == f2.truth.min_separation_m()
+    # 25 Hz telemetry, 5 Hz frames: five samples between frames once flying
+    assert all(r[4] == 5 for r in log1 if r[1] > 0)
     # every drone got every frame tick from take-off to landing: consecutive seq, frame period apart
     for d in STARTS:
         times = [r[2] for r in log1 if r[0] == d]
@@ -99,6 +101,24 @@ def test_lockstep_is_deterministic_whatever_the_scheduling():
     # all landed, streams ended
     assert all(not f1.is_airborne(d) for d in STARTS)
     assert sum(e.kind == "landed" for e in f1.truth.events) == 3
+
+
+def test_another_seed_gives_another_run():
+    def first_track(seed):
+        sc = _scenario(seed=seed)
+        fleet = SimFleet(sc, None, FakeRenderer(), {"a": STARTS["a"]})
+
+        async def main():
+            await _pilot(fleet.drones["a"], random.Random(0), 4.0, [])
+            await fleet.close()
+
+        asyncio.run(main())
+        return fleet.truth.trajectory("a")[1]
+
+    a, b, c = first_track(5), first_track(5), first_track(6)
+    assert np.array_equal(a, b)
+    n = min(len(a), len(c))
+    assert np.abs(a[:n] - c[:n]).max() > 0.01
 
 
 def test_takeoff_height_frames_and_truth_poses():

@@ -237,8 +237,14 @@ class MissionConfig:
     """``pinhole`` (a real camera's footprint) or ``paper`` (the paper's formulas 6-9)."""
     min_separation_m: float = 2.0
     """Separation between drones the safety monitor must keep, metres."""
+    reserve_fraction: float = 0.1
+    """Share of every battery the plan must leave unused, [0, 1)."""
+    split_by_battery: bool = False
+    """Plan sub-sub-areas and several sorties per drone when one battery cannot cover a sub-area (paper 3.4)."""
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.reserve_fraction < 1.0):
+            raise ConfigError(f"mission reserve_fraction {self.reserve_fraction} must be in [0, 1)")
         if self.n_drones < 1:
             raise ConfigError(f"mission n_drones {self.n_drones} must be at least 1")
         for name in ("distance_m", "speed_mps", "battery_s", "takeoff_height_m", "min_separation_m"):
