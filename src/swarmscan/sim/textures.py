@@ -25,7 +25,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-TEXTURE_VERSION = 4
+TEXTURE_VERSION = 5
 """Bump when a generator changes, so stale cache files are not reused."""
 
 BRICK_LEN_M = 0.25
@@ -103,7 +103,7 @@ def load_or_generate(spec: TextureSpec, use_cache: bool = True) -> np.ndarray:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(f".{os.getpid()}.tmp.png")
-            cv2.imwrite(str(tmp), img[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            cv2.imwrite(str(tmp), img[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 0])
             os.replace(tmp, path)
         except OSError as exc:  # a read-only cache must not stop rendering
             log.warning("cannot write texture cache %s: %s", path, exc)
@@ -223,24 +223,39 @@ _BRICK_PALETTES = [
 
 def _bricks(rng, x, z, base_rgb, var=0.13, period_x_bricks: int | None = None,
             period_courses: int | None = None) -> np.ndarray:
-    """Running-bond bricks with mortar and per-brick colour variation: (H, W, 3) float32."""
+    """Running-bond bricks with mortar and per-brick colour variation: (H, W, 3) float32.
+
+    Drawn course by course (a course is a band of rows whose bricks depend on x only), which avoids a
+    per-texel gather and keeps a 4096 x 2048 facade well under a second.
+    """
+    H, W = len(z), len(x)
     course = np.floor(z / BRICK_COURSE_M).astype(np.int64)
-    off = (course % 2) * (BRICK_LEN_M / 2.0)
-    xs = x[None, :] + off[:, None]
-    bi = np.floor(xs / BRICK_LEN_M).astype(np.int64)
+    in_bed = (z % BRICK_COURSE_M) < MORTAR_M
+    nb = int(np.floor((x[-1] + BRICK_LEN_M) / BRICK_LEN_M)) + 2 if period_x_bricks is None else period_x_bricks
     nc = int(course.max()) + 2 if period_courses is None else period_courses
-    nb = int(bi.max()) + 2 if period_x_bricks is None else period_x_bricks
     base = np.asarray(base_rgb, np.float32)
     lum = rng.normal(1.0, var, (nc, nb, 1)).astype(np.float32)
     hue = rng.normal(0.0, 0.015, (nc, nb, 3)).astype(np.float32)
     burnt = rng.random((nc, nb, 1)) < 0.06
     lum = np.where(burnt, lum * 0.6, lum)
-    table = np.clip(base[None, None, :] * lum + hue, 0.02, 1.0)
-    img = table[(course % nc)[:, None], bi % nb]
-    in_mortar = ((z % BRICK_COURSE_M) < MORTAR_M)[:, None] | ((xs % BRICK_LEN_M) < MORTAR_M)
+    table = np.clip(base[None, None, :] * lum + hue, 0.02, 1.0).astype(np.float32)
     mortar = np.float32([0.70, 0.68, 0.63])
-    img = np.where(in_mortar[:, :, None], mortar[None, None, :], img)
-    return img.astype(np.float32)
+    brick_idx, joints = [], []
+    for parity in (0, 1):
+        xs = x + parity * (BRICK_LEN_M / 2.0)
+        brick_idx.append(np.floor(xs / BRICK_LEN_M).astype(np.int64) % nb)
+        joints.append((xs % BRICK_LEN_M) < MORTAR_M)
+    img = np.empty((H, W, 3), np.float32)
+    starts = np.flatnonzero(np.diff(course, prepend=course[0] - 1))
+    ends = np.append(starts[1:], H)
+    for r0, r1 in zip(starts, ends, strict=True):
+        c = int(course[r0])
+        par = c % 2
+        row = table[c % nc, brick_idx[par]]
+        row[joints[par]] = mortar
+        img[r0:r1] = row[None]
+    img[in_bed] = mortar
+    return img
 
 
 def _stone_blocks(rng, x, z, base_rgb, block_w=0.6, block_h=0.3, groove=0.02) -> np.ndarray:
@@ -263,7 +278,7 @@ def _paint_rect(img, x, z, x0, x1, z0, z1):
     return slice(r0, r1), slice(c0, c1)
 
 
-def _draw_window(img, rng, x, z, cx, ztop, ww, wh, frame_rgb, tpm, shop=False):
+def _draw_window(img, rng, x, z, cx, ztop, ww, wh, frame_rgb, tpm, shop=False, blob_field=None):
     """One window whose top edge is ``ztop`` metres below the top of the texture, centred at ``cx``."""
     h, w = img.shape[:2]
     fw = 0.07
@@ -286,7 +301,10 @@ def _draw_window(img, rng, x, z, cx, ztop, ww, wh, frame_rgb, tpm, shop=False):
     ang, pos = rng.uniform(0.5, 1.5), rng.uniform(-0.3, 1.0)
     streak = np.exp(-(((uu + ang * vv) - pos) / 0.08) ** 2)
     glass = glass + (0.35 * rng.uniform(0.3, 1.0) * streak)[..., None]
-    blobs = _smooth_noise(rng, hh, wwp, max(2.0, 0.15 * tpm))
+    if blob_field is not None:
+        blobs = blob_field[rs, cs]
+    else:
+        blobs = _smooth_noise(rng, hh, wwp, max(2.0, 0.15 * tpm))
     glass = glass * (1.0 + 0.25 * blobs[..., None] * (1 - refl))
     # Curtains or blinds behind the glass, different per window.
     r = rng.random()
@@ -327,23 +345,32 @@ def _draw_window(img, rng, x, z, cx, ztop, ww, wh, frame_rgb, tpm, shop=False):
 
 
 def _weathering(rng, img, x, z, tpm, windows: list[tuple[float, float, float]], strength=0.35):
-    """Dirt streaks running down from the roof edge and from window sills, and splash dirt at the bottom."""
+    """Dirt streaks running down from the roof edge and from window sills, and splash dirt at the bottom.
+
+    Dirt is a low-frequency signal: it is computed at half resolution and upsampled, then applied once.
+    """
+    import cv2
+
     h, w = img.shape[:2]
-    col = np.clip(_smooth_noise(rng, 1, w, max(2.0, 0.3 * tpm))[0] * 1.4 + 0.3, 0, None) ** 2
-    col = col + 0.5 * np.clip(_smooth_noise(rng, 1, w, max(2.0, 0.05 * tpm))[0], 0, None)
-    dirt = np.exp(-z / rng.uniform(0.6, 1.5))[:, None] * col[None, :] * 0.5
+    xs, zs, tps = x[::2], z[::2], tpm / 2.0
+    hs, ws = len(zs), len(xs)
+    col = np.clip(_smooth_noise(rng, 1, ws, max(2.0, 0.3 * tps))[0] * 1.4 + 0.3, 0, None) ** 2
+    col = col + 0.5 * np.clip(_smooth_noise(rng, 1, ws, max(2.0, 0.05 * tps))[0], 0, None)
+    dirt = np.exp(-zs / rng.uniform(0.6, 1.5))[:, None] * col[None, :] * 0.5
     for cx, zsill, ww in windows:
-        c0, c1 = np.searchsorted(x, cx - ww / 2), np.searchsorted(x, cx + ww / 2)
-        r0 = np.searchsorted(z, zsill)
-        if c1 <= c0 or r0 >= h:
+        c0, c1 = np.searchsorted(xs, cx - ww / 2), np.searchsorted(xs, cx + ww / 2)
+        r0 = np.searchsorted(zs, zsill)
+        if c1 <= c0 or r0 >= hs:
             continue
-        d = z[r0:] - zsill
-        streak = np.clip(_smooth_noise(rng, 1, c1 - c0, max(2.0, 0.04 * tpm))[0] + 0.2, 0, None)
+        d = zs[r0:] - zsill
+        streak = np.clip(_smooth_noise(rng, 1, c1 - c0, max(2.0, 0.04 * tps))[0] + 0.2, 0, None)
         dirt[r0:, c0:c1] += np.exp(-d / rng.uniform(0.4, 1.2))[:, None] * streak[None, :] * 0.5
-    zb = z[-1] - z
-    dirt += (np.exp(-zb / 0.4)[:, None] * (0.5 + 0.5 * np.abs(_smooth_noise(rng, h, w, max(2.0, 0.1 * tpm)))))
-    blotch = _fractal(rng, h, w, [2.0 * tpm, 0.5 * tpm], [0.6, 0.4])
-    img *= (1.0 - strength * np.clip(dirt, 0, 1.5))[..., None] * (1.0 + 0.08 * blotch)[..., None]
+    zb = zs[-1] - zs
+    dirt += (np.exp(-zb / 0.4)[:, None] * (0.5 + 0.5 * np.abs(_smooth_noise(rng, hs, ws, max(2.0, 0.1 * tps)))))
+    blotch = _fractal(rng, hs, ws, [2.0 * tps, 0.5 * tps], [0.6, 0.4])
+    factor = ((1.0 - strength * np.clip(dirt, 0, 1.5)) * (1.0 + 0.08 * blotch)).astype(np.float32)
+    factor = cv2.resize(factor, (w, h), interpolation=cv2.INTER_LINEAR)
+    img *= factor[..., None]
 
 
 def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
@@ -370,6 +397,7 @@ def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
     wall_h = float(spec.param("wall_height_m", height_m))
     cols = window_columns_m(width_m, spacing, ww)
     windows: list[tuple[float, float, float]] = []
+    blobs = _smooth_noise(rng, len(z), len(x), max(2.0, 0.15 * tpm))  # what is seen through the glass
     # Ground floor: stone blocks, plinth, shop windows and (front) a door.
     if gf_m > 0:
         z_gf_top = wall_h - gf_m - zoff
@@ -390,7 +418,8 @@ def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
                     continue
                 top = z_gf_top + 0.45
                 sh = max(0.5, gf_m - 0.45 - 0.6)
-                _draw_window(img, rng, x, z, cx, top, min(spacing - 0.4, ww * 1.5), sh, frame, tpm, shop=True)
+                _draw_window(img, rng, x, z, cx, top, min(spacing - 0.4, ww * 1.5), sh, frame, tpm, shop=True,
+                             blob_field=blobs)
     # Upper floors.
     for zb in floor_bases_m(wall_h, gf_m, floor_m, sill_m + wh + 0.2):
         ztop_world = zb + sill_m + wh
@@ -399,7 +428,7 @@ def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
             if rng.random() < float(spec.param("blank_prob", 0.05)):
                 continue
             w_i = ww * rng.uniform(0.97, 1.03)
-            _draw_window(img, rng, x, z, cx, ztop, w_i, wh, frame, tpm)
+            _draw_window(img, rng, x, z, cx, ztop, w_i, wh, frame, tpm, blob_field=blobs)
             windows.append((cx, ztop + wh + 0.06, w_i))
     _weathering(rng, img, x, z, tpm, windows, strength=float(spec.param("dirt", 0.35)))
     img *= _grain(rng, len(z), len(x), 0.05)
