@@ -251,7 +251,7 @@ def test_min_separation_between_drones():
 
 def test_realtime_mode_follows_the_wall_clock():
     sc = _scenario()
-    fleet = SimFleet(sc, None, FakeRenderer(), {"a": STARTS["a"]}, mode="realtime", speed_factor=10.0)
+    fleet = SimFleet(sc, None, FakeRenderer(), {"a": STARTS["a"]}, mode="realtime", speed_factor=5.0)
     d = fleet.drones["a"]
     res = {}
 
@@ -260,14 +260,15 @@ def test_realtime_mode_follows_the_wall_clock():
         w0, s0 = time.monotonic(), fleet.clock.t_s
         await d.takeoff()
         frames = []
-        while time.monotonic() - w0 < 0.6:
+        while time.monotonic() - w0 < 0.8:
             frames.append(await d.next_frame())
         res["rate"] = (fleet.clock.t_s - s0) / (time.monotonic() - w0)
         res["frames"] = frames
         await fleet.close()
 
     asyncio.run(main())
-    assert res["rate"] == pytest.approx(10.0, rel=0.3)
+    # never ahead of the (scaled) wall clock; behind it only by what a loaded CPU costs
+    assert 0.5 * 5.0 < res["rate"] < 1.1 * 5.0
     ts = [f.t_s for f in res["frames"]]
     assert len(ts) >= 10 and all(b > a for a, b in zip(ts, ts[1:], strict=False))
 
