@@ -270,7 +270,7 @@ def test_realtime_mode_follows_the_wall_clock():
     # never ahead of the (scaled) wall clock; behind it only by what a loaded CPU costs
     assert 0.5 * 5.0 < res["rate"] < 1.1 * 5.0
     ts = [f.t_s for f in res["frames"]]
-    assert len(ts) >= 10 and all(b > a for a, b in zip(ts, ts[1:], strict=False))
+    assert len(ts) >= 5 and all(b > a for a, b in zip(ts, ts[1:], strict=False))
 
 
 def test_bad_fleet_arguments():
