@@ -103,10 +103,20 @@ def load_manifest(path: Path) -> ImageSet:
     return ImageSet(Path(d["image_root"]), tuple(_record_from_dict(r) for r in d["images"]), d["source"])
 
 
-def _source_inputs(source: Path) -> list[Path]:
+def _source_inputs(source: Path, out_root: Path) -> list[Path]:
+    """Files whose change invalidates the import: the frame store and every image file (a stat each)."""
+    from swarmscan.recon.inputs import IMAGE_SUFFIXES
+
     if is_run_folder(source):
-        return [source / "frames.sqlite", source / "frames.sqlite-wal"]
-    return [source]  # a folder's mtime changes when files are added or removed
+        base = [source / "frames.sqlite", source / "frames.sqlite-wal"]
+        folder = source / "images"
+    else:
+        base = [source]  # a folder's mtime changes when files are added or removed
+        folder = source
+    out_res = out_root.resolve()
+    files = [p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES
+             and out_res not in p.resolve().parents]
+    return base + files
 
 
 def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None = None,
@@ -171,7 +181,7 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
 
     c = cfg.to_dict()
     stages = [
-        Stage("import", do_import, lambda: _source_inputs(source), [paths.manifest],
+        Stage("import", do_import, lambda: _source_inputs(source, out_root), [paths.manifest],
               {"skip_bad": cfg.skip_bad_images, "hfov": cfg.default_hfov_deg, "min": cfg.min_images,
                "source": str(source.resolve())}),
         Stage("features", do_features, after("import"), [paths.database],

@@ -1,0 +1,204 @@
+"""Reconstruction quality against the simulator's ground truth (Tanks and Temples style).
+
+* registration: fraction of stored images in the SfM model;
+* camera positions: error of the SfM camera centres against the true ones, in the mission frame as
+  reconstructed and after a similarity alignment (whose scale tells the metric scale error);
+* accuracy: distances from reconstructed points to the true mesh (median, 90th percentile);
+* completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces and ground
+  excluded) that has a reconstructed point within tau; precision at tau and the F-score.
+
+Only points inside the building's box (grown by ``crop_margin_m``, above ``crop_margin_m`` height) are
+judged: the true mesh is the building alone, so ground and neighbours have nothing to be compared with.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from swarmscan.errors import InputDataError
+from swarmscan.evaluation.trajectory import position_error_stats, umeyama
+from swarmscan.geometry import Box3, Pose
+from swarmscan.run_folder import RunFolder
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ReconEvalConfig:
+    """Settings of the model-against-truth comparison."""
+
+    taus_m: tuple[float, ...] = (0.02, 0.05, 0.10)
+    """Distance thresholds for precision, completeness and F-score, metres."""
+    max_points: int = 30000
+    """Reconstructed points are subsampled to this many for point-to-mesh distances."""
+    max_samples: int = 100000
+    """Points sampled on the true surface for completeness."""
+    crop_margin_m: float = 0.25
+    """Reconstructed points farther than this outside the building box (or below this height) are ignored."""
+    align: bool = False
+    """Also align the model to the truth (similarity from camera centres) before measuring the points."""
+    seed: int = 0
+    """Random seed of the subsampling."""
+    extra: dict = field(default_factory=dict)
+    """Free-form notes copied into the result."""
+
+
+def load_true_mesh(path: Path):
+    import trimesh
+
+    path = Path(path)
+    if not path.exists():
+        raise InputDataError(f"no true mesh {path}: only simulated runs can be evaluated against truth")
+    return trimesh.load(path, process=False, force="mesh")
+
+
+def facade_roof_faces(mesh) -> np.ndarray:
+    """Boolean mask of faces that are facade or roof: not facing down, not lying on the ground."""
+    n = np.asarray(mesh.face_normals)
+    zmin = float(mesh.bounds[0, 2])
+    tri_z = np.asarray(mesh.triangles)[:, :, 2]
+    on_ground = (np.abs(n[:, 2]) > 0.9) & (tri_z.max(axis=1) <= zmin + 0.05)
+    return (n[:, 2] > -0.5) & ~on_ground
+
+
+def sample_surface(mesh, mask: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """Area-uniform samples (n, 3) on the faces in ``mask``."""
+    tris = np.asarray(mesh.triangles)[mask]
+    if len(tris) == 0:
+        return np.zeros((0, 3))
+    a = np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1) / 2
+    rng = np.random.default_rng(seed)
+    idx = rng.choice(len(tris), size=n, p=a / a.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    flip = r1 + r2 > 1
+    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
+    t = tris[idx]
+    return t[:, 0] + r1[:, None] * (t[:, 1] - t[:, 0]) + r2[:, None] * (t[:, 2] - t[:, 0])
+
+
+def building_box_of(rf: RunFolder, mesh) -> Box3:
+    """The building box from mission.json when it has one, else the true mesh's bounds."""
+    if rf.mission.exists():
+        try:
+            d = json.loads(rf.mission.read_text())
+            for key in ("building_box", "true_building_box"):
+                if isinstance(d.get(key), dict):
+                    return Box3.from_dict(d[key])
+        except (ValueError, KeyError, TypeError):
+            pass
+    b = mesh.bounds
+    return Box3(b[0], b[1])
+
+
+def crop_to_building(points: np.ndarray, box: Box3, margin_m: float) -> np.ndarray:
+    keep = box.contains(points, margin_m) & (points[:, 2] >= box.min[2] + margin_m)
+    return keep
+
+
+def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box3 | None = None) -> dict:
+    """Accuracy, completeness, precision and F-score of a cloud (N, 3) against the true mesh."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, float)
+    if box is not None:
+        n_all = len(pts)
+        pts = pts[crop_to_building(pts, box, cfg.crop_margin_m)]
+        log.info("evaluation: %d of %d points inside the building box", len(pts), n_all)
+    if len(pts) == 0:
+        return {"num_points": 0, "accuracy_median_m": float("nan"), "accuracy_p90_m": float("nan")}
+    rng = np.random.default_rng(cfg.seed)
+    sub = pts if len(pts) <= cfg.max_points else pts[rng.choice(len(pts), cfg.max_points, replace=False)]
+    _, dist, _ = trimesh.proximity.closest_point(mesh, sub)
+    samples = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed)
+    # Bounded search: samples far from every point (unseen facades) would otherwise make the query crawl.
+    d_s, _ = cKDTree(pts).query(samples, k=1, distance_upper_bound=1.01 * max(cfg.taus_m))
+    out = {"num_points": int(len(pts)), "accuracy_median_m": float(np.median(dist)),
+           "accuracy_p90_m": float(np.percentile(dist, 90)), "accuracy_mean_m": float(np.mean(dist)),
+           "surface_area_m2": float(np.asarray(mesh.area_faces)[facade_roof_faces(mesh)].sum())}
+    for tau in cfg.taus_m:
+        p = float(np.mean(dist <= tau))
+        r = float(np.mean(d_s <= tau))
+        f = 2 * p * r / (p + r) if p + r > 0 else 0.0
+        cm = f"{round(tau * 100):d}cm"
+        out[f"precision_{cm}"] = p
+        out[f"completeness_{cm}"] = r
+        out[f"fscore_{cm}"] = f
+    return out
+
+
+def camera_metrics(sfm_poses: dict[str, Pose], true_poses: dict[str, Pose]) -> dict:
+    """Camera centre errors as reconstructed (mission frame) and after similarity alignment to truth."""
+    names = sorted(set(sfm_poses) & set(true_poses))
+    if len(names) < 3:
+        return {"num_compared": len(names)}
+    pe = np.array([sfm_poses[n].t for n in names])
+    pg = np.array([true_poses[n].t for n in names])
+    raw = position_error_stats(np.linalg.norm(pe - pg, axis=1))
+    s, R, t = umeyama(pe, pg, with_scale=True)
+    al = position_error_stats(np.linalg.norm(s * pe @ R.T + t - pg, axis=1))
+    return {"num_compared": len(names), "position_mission_frame": raw, "position_aligned": al,
+            "sim3_scale": float(s), "scale_error": float(abs(s - 1.0)),
+            "sim3": {"scale": float(s), "R": R.tolist(), "t": t.tolist()}}
+
+
+def _true_poses_by_name(rf: RunFolder, manifest: dict) -> dict[str, Pose]:
+    from swarmscan.sim.truth_store import TruthStore
+
+    truth = TruthStore(rf.truth_db, readonly=True)
+    try:
+        by_key = truth.frame_poses()
+    finally:
+        truth.close()
+    out = {}
+    for r in manifest["images"]:
+        key = (r["drone_id"], int(r["seq"]))
+        if key in by_key:
+            out[r["name"]] = by_key[key]
+    return out
+
+
+def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
+                            cfg: ReconEvalConfig | None = None) -> dict:
+    """All reconstruction metrics of a run folder (reconstructed into ``recon_root``, default the run)."""
+    from swarmscan.recon.pipeline import ReconPaths
+    from swarmscan.recon.ply import read_points_ply
+    from swarmscan.recon.sfm import load_model_poses
+
+    cfg = cfg or ReconEvalConfig()
+    rf = RunFolder(Path(run_root))
+    paths = ReconPaths(RunFolder(Path(recon_root) if recon_root else rf.root))
+    if not paths.model.exists() or not paths.manifest.exists():
+        raise InputDataError(f"no reconstruction in {paths.out.root}: run 'swarmscan reconstruct {rf.root}' first")
+    manifest = json.loads(paths.manifest.read_text())
+    sfm_poses = load_model_poses(paths.model)
+    n_images = len(manifest["images"])
+    result: dict = {"images": n_images, "registered": len(sfm_poses),
+                    "registered_fraction": len(sfm_poses) / max(1, n_images)}
+    have_truth = rf.truth_db.exists()
+    T_align = None
+    if have_truth:
+        cams = camera_metrics(sfm_poses, _true_poses_by_name(rf, manifest))
+        result["cameras"] = cams
+        if "sim3" in cams:
+            T_align = cams["sim3"]
+    if not rf.true_mesh.exists():
+        log.warning("no true mesh in %s: only registration and camera metrics", rf.root)
+        return result
+    mesh = load_true_mesh(rf.true_mesh)
+    box = building_box_of(rf, mesh)
+    clouds = {"dense": paths.fused, "sparse": paths.sparse_ply}
+    for label, ply in clouds.items():
+        if not ply.exists():
+            continue
+        pts, _ = read_points_ply(ply)
+        result[label] = point_cloud_metrics(pts, mesh, cfg, box)
+        if cfg.align and T_align is not None and label == "dense":
+            s, R, t = T_align["scale"], np.array(T_align["R"]), np.array(T_align["t"])
+            result[f"{label}_aligned"] = point_cloud_metrics(s * pts @ R.T + t, mesh, cfg, box)
+    return result

@@ -1,0 +1,186 @@
+"""Trajectory files and errors: TUM format (what evo reads) and the paper's Table 1 statistics.
+
+``write_tum(path, t_s, poses)`` and ``trajectory_errors(est, gt)`` are the two calls other parts need;
+``run_trajectory_errors(run)`` evaluates every drone of a run folder. Errors are camera/drone position
+errors after associating the two trajectories by time stamp and an optional alignment: ``none`` (the
+estimate is judged in the mission frame, as the drones used it), ``se3`` or ``sim3`` (Umeyama).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from swarmscan.errors import InputDataError
+from swarmscan.geometry import Pose
+from swarmscan.run_folder import atomic_write_text
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Trajectory:
+    """Time-stamped poses: ``t_s`` (N,) seconds and ``poses`` N T_world_body (or T_world_cam)."""
+
+    t_s: np.ndarray
+    """Time stamps, seconds, increasing."""
+    poses: list[Pose]
+    """One pose per time stamp."""
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3) positions, metres."""
+        return np.array([p.t for p in self.poses]).reshape(-1, 3)
+
+
+def write_tum(path: Path, t_s, poses: list[Pose]) -> None:
+    """Write a TUM trajectory ``t x y z qx qy qz qw`` (one pose a line), atomically.
+
+    Args:
+        path: output file, e.g. ``RunFolder.trajectory(drone, "est")``.
+        t_s: (N,) time stamps in seconds.
+        poses: N poses (``Pose``), e.g. T_world_cam.
+    """
+    t = np.asarray(t_s, float).reshape(-1)
+    if len(t) != len(poses):
+        raise ValueError(f"write_tum: {len(t)} time stamps for {len(poses)} poses")
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    for ti, p in zip(t, poses, strict=True):
+        q = p.quat_xyzw
+        lines.append(f"{ti:.6f} " + " ".join(f"{v:.6f}" for v in p.t) + " " + " ".join(f"{v:.9f}" for v in q))
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def read_tum(path: Path) -> Trajectory:
+    """Read a TUM trajectory (comments with '#', blank lines ignored)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputDataError(f"no trajectory file {path}")
+    rows = []
+    for k, line in enumerate(path.read_text().splitlines()):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        if len(parts) != 8:
+            raise InputDataError(f"{path}:{k + 1}: a TUM line has 8 numbers (t x y z qx qy qz qw), got {len(parts)}")
+        try:
+            rows.append([float(v) for v in parts])
+        except ValueError:
+            raise InputDataError(f"{path}:{k + 1}: not a number in '{s}'") from None
+    a = np.array(rows, float).reshape(-1, 8)
+    poses = [Pose.from_quat_xyzw(r[1:4], r[4:8]) for r in a]
+    return Trajectory(a[:, 0], poses)
+
+
+def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt_s: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (ia, ib) of nearest time stamps closer than ``max_dt_s`` (each b used at most once)."""
+    t_a = np.asarray(t_a, float)
+    t_b = np.asarray(t_b, float)
+    if len(t_a) == 0 or len(t_b) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    order = np.argsort(t_b)
+    tb = t_b[order]
+    pos = np.clip(np.searchsorted(tb, t_a), 1, len(tb) - 1) if len(tb) > 1 else np.zeros(len(t_a), int)
+    left = np.maximum(pos - 1, 0)
+    choose = np.where(np.abs(tb[left] - t_a) <= np.abs(tb[pos] - t_a), left, pos)
+    dt = np.abs(tb[choose] - t_a)
+    ia = np.flatnonzero(dt <= max_dt_s)
+    ib = order[choose[ia]]
+    _, first = np.unique(ib, return_index=True)
+    return ia[first], ib[first]
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+    """Least-squares (s, R, t) with ``dst ~ s R src + t`` for point sets (N, 3) (Umeyama 1991)."""
+    src = np.asarray(src, float)
+    dst = np.asarray(dst, float)
+    if len(src) < 3:
+        raise ValueError("alignment needs at least 3 point pairs")
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    xs, xd = src - mu_s, dst - mu_d
+    cov = xd.T @ xs / len(src)
+    U, S, Vt = np.linalg.svd(cov)
+    D = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        D[2, 2] = -1
+    R = U @ D @ Vt
+    var_s = (xs ** 2).sum() / len(src)
+    s = float(np.trace(np.diag(S) @ D) / var_s) if with_scale and var_s > 0 else 1.0
+    t = mu_d - s * R @ mu_s
+    return s, R, t
+
+
+def position_error_stats(err_m: np.ndarray) -> dict:
+    """MAE, std, RMSE (ATE), median, max of position errors (N,) metres."""
+    e = np.asarray(err_m, float)
+    if len(e) == 0:
+        return {"n": 0, "mae_m": float("nan"), "std_m": float("nan"), "ate_rmse_m": float("nan"),
+                "median_m": float("nan"), "max_m": float("nan")}
+    return {"n": int(len(e)), "mae_m": float(e.mean()), "std_m": float(e.std()),
+            "ate_rmse_m": float(np.sqrt((e ** 2).mean())), "median_m": float(np.median(e)), "max_m": float(e.max())}
+
+
+def _as_traj(x) -> Trajectory:
+    if isinstance(x, Trajectory):
+        return x
+    if isinstance(x, (str, Path)):
+        return read_tum(Path(x))
+    t, poses = x
+    return Trajectory(np.asarray(t, float), list(poses))
+
+
+def trajectory_errors(est, gt, align: str = "none", max_dt_s: float = 0.02) -> dict:
+    """Position errors of ``est`` against ``gt`` (paper Table 1: MAE ± std; also ATE RMSE, median, max).
+
+    Args:
+        est, gt: a :class:`Trajectory`, a TUM file path, or a tuple ``(t_s (N,), poses)``.
+        align: ``none``, ``se3`` or ``sim3`` (estimate aligned to truth before measuring).
+        max_dt_s: time stamps closer than this are associated.
+
+    Returns:
+        dict with n, mae_m, std_m, ate_rmse_m, median_m, max_m, rot_mae_deg, align, scale, errors_m (list).
+    """
+    e, g = _as_traj(est), _as_traj(gt)
+    ia, ib = associate(e.t_s, g.t_s, max_dt_s)
+    if len(ia) == 0:
+        raise InputDataError("trajectory_errors: no time stamps of the estimate match the ground truth")
+    pe, pg = e.positions[ia], g.positions[ib]
+    s, R, t = 1.0, np.eye(3), np.zeros(3)
+    if align in ("se3", "sim3"):
+        if len(ia) >= 3:
+            s, R, t = umeyama(pe, pg, with_scale=align == "sim3")
+    elif align != "none":
+        raise ValueError(f"align must be none, se3 or sim3, not {align!r}")
+    pe_al = s * pe @ R.T + t
+    err = np.linalg.norm(pe_al - pg, axis=1)
+    rot = []
+    for k_e, k_g in zip(ia, ib, strict=True):
+        dR = (R @ e.poses[k_e].R).T @ g.poses[k_g].R
+        rot.append(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
+    out = position_error_stats(err)
+    out.update({"rot_mae_deg": float(np.mean(rot)), "align": align, "scale": float(s),
+                "t_s": [float(v) for v in g.t_s[ib]], "errors_m": [float(v) for v in err]})
+    return out
+
+
+def run_trajectory_errors(run_root: Path, align: str = "none") -> dict[str, dict]:
+    """Errors of every drone with both ``trajectories/<drone>.est.tum`` and ``.gt.tum`` in a run folder."""
+    from swarmscan.run_folder import RunFolder
+
+    rf = RunFolder(Path(run_root))
+    out: dict[str, dict] = {}
+    if not rf.trajectories.is_dir():
+        return out
+    for est_path in sorted(rf.trajectories.glob("*.est.tum")):
+        drone = est_path.name[: -len(".est.tum")]
+        gt_path = rf.trajectory(drone, "gt")
+        if gt_path.exists():
+            try:
+                out[drone] = trajectory_errors(est_path, gt_path, align=align)
+            except InputDataError as exc:
+                log.warning("trajectory of %s not evaluated: %s", drone, exc)
+    return out
