@@ -180,6 +180,24 @@ def add_noise(rgb: np.ndarray, rng: np.random.Generator, read_noise_dn: float = 
     return np.clip(img + noise + 0.5, 0, 255).astype(np.uint8)
 
 
+_IH4_STD = float(np.sqrt(4 * (256**2 - 1) / 12.0))
+
+
+def fast_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Approximately standard-normal float32 noise, about 3x faster than ``rng.standard_normal``.
+
+    The sum of four uniform random bytes (Irwin-Hall, n = 4) has zero mean and unit variance after scaling
+    and is close to Gaussian except beyond +-3.5 sigma, where it is cut off; for sensor noise on every
+    pixel of every frame the speed matters more than the far tails.
+    """
+    n = int(np.prod(shape))
+    raw = np.frombuffer(rng.bytes(4 * n), np.int8).reshape(4, n)
+    s = raw.sum(axis=0, dtype=np.int16).astype(np.float32)
+    s += 2.0  # each int8 uniform has mean -0.5
+    s *= np.float32(1.0 / _IH4_STD)
+    return s.reshape(shape)
+
+
 class CameraEffects:
     """All degradations of one drone's camera, applied frame by frame with the drone's own generator."""
 
@@ -187,9 +205,30 @@ class CameraEffects:
         self.cfg = cfg or CameraEffectsConfig()
         self.rng = rng
         self.exposure = ExposureDrift(self.cfg, rng)
+        self._vignette_maps: dict[tuple[int, int], np.ndarray] = {}
+
+    def _vignette_map(self, h: int, w: int) -> np.ndarray:
+        m = self._vignette_maps.get((h, w))
+        if m is None:
+            y = (np.arange(h, dtype=np.float32) - (h - 1) / 2) / max((h - 1) / 2, 1)
+            x = (np.arange(w, dtype=np.float32) - (w - 1) / 2) / max((w - 1) / 2, 1)
+            m = (1.0 - self.cfg.vignetting * (x[None, :] ** 2 + y[:, None] ** 2) / 2.0).astype(np.float32)[..., None]
+            self._vignette_maps[(h, w)] = m
+        return m
 
     def apply(self, rgb: np.ndarray, t_s: float) -> np.ndarray:
-        """Exposure at time ``t_s``, vignetting, then noise."""
-        out = apply_exposure(rgb, self.exposure.gain_at(t_s))
-        out = vignette(out, self.cfg.vignetting)
-        return add_noise(out, self.rng, self.cfg.read_noise_dn, self.cfg.shot_noise_gain)
+        """Exposure at time ``t_s`` and vignetting (one gain map), then read + shot noise; one pass, float32."""
+        h, w = rgb.shape[:2]
+        f = rgb.astype(np.float32)
+        f *= self._vignette_map(h, w) * np.float32(self.exposure.gain_at(t_s))
+        np.minimum(f, 255.0, out=f)  # the sensor saturates before noise is added
+        c = self.cfg
+        if c.read_noise_dn > 0 or c.shot_noise_gain > 0:
+            sigma = f * np.float32(c.shot_noise_gain)
+            sigma += np.float32(c.read_noise_dn**2)
+            np.sqrt(sigma, out=sigma)
+            sigma *= fast_normal(self.rng, f.shape)
+            f += sigma
+        f += 0.5
+        np.clip(f, 0, 255, out=f)
+        return f.astype(np.uint8)

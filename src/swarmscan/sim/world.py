@@ -404,8 +404,8 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
                       skip=("+y",))
                 b.box(f"{tag}/rail", o + (x0, -bd, zb), o + (x1, -bd + 0.06, zb + 1.0), lambda f, s: railing, True,
                       skip=("-z",))
-                for sx0 in (x0, x1 - 0.06):
-                    b.box(f"{tag}/side", o + (sx0, -bd + 0.06, zb), o + (sx0 + 0.06, 0, zb + 1.0),
+                for k, sx0 in enumerate((x0, x1 - 0.06)):
+                    b.box(f"{tag}/side{k}", o + (sx0, -bd + 0.06, zb), o + (sx0 + 0.06, 0, zb + 1.0),
                           lambda f, s: railing, True, skip=("-z", "+y"))
 
     # Parapet around the roof(s).
