@@ -105,9 +105,9 @@ class StageChain:
                     summary = stage.run() or {}
                 except SwarmScanError as exc:
                     msg = str(exc)
-                    if not msg.startswith(stage.name):
-                        msg = f"stage '{stage.name}' failed: {msg}"
-                    raise type(exc)(msg) from exc
+                    if msg.startswith(f"{stage.name}: "):
+                        msg = msg[len(stage.name) + 2:]
+                    raise type(exc)(f"stage '{stage.name}' failed: {msg}") from exc
                 except (RuntimeError, ValueError, OSError, MemoryError) as exc:
                     raise ReconstructionError(f"stage '{stage.name}' failed: {type(exc).__name__}: {exc}") from exc
                 dt = time.perf_counter() - t0
