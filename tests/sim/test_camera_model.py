@@ -87,3 +87,18 @@ def test_vignetting_and_exposure_apply():
     assert out.shape == img.shape and out.dtype == np.uint8 and not np.array_equal(out, img)
     with pytest.raises(ConfigError):
         cm.CameraEffectsConfig.from_dict({"grain": 1})
+
+
+def test_camera_effects_noise_level_and_fast_normal():
+    x = cm.fast_normal(np.random.default_rng(0), (400_000,))
+    assert abs(x.mean()) < 0.01 and x.std() == pytest.approx(1.0, abs=0.01)
+    assert np.mean(np.abs(x) < 1.0) == pytest.approx(0.6827, abs=0.01)
+    assert np.mean(np.abs(x) < 2.0) == pytest.approx(0.9545, abs=0.01)
+    cfg = cm.CameraEffectsConfig(read_noise_dn=2.0, shot_noise_gain=0.1, exposure_sigma=0.0, vignetting=0.0)
+    fx = cm.CameraEffects(cfg, np.random.default_rng(1))
+    img = np.full((200, 200, 3), 120, np.uint8)
+    out = fx.apply(img, 0.0).astype(float)
+    assert out.mean() == pytest.approx(120, abs=0.1)
+    assert out.std() == pytest.approx(np.sqrt(4.0 + 12.0), rel=0.08)
+    again = cm.CameraEffects(cfg, np.random.default_rng(1)).apply(img, 0.0)
+    assert np.array_equal(again, out.astype(np.uint8))
