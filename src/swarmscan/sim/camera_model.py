@@ -187,7 +187,7 @@ def fast_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     """Approximately standard-normal float32 noise, about 3x faster than ``rng.standard_normal``.
 
     The sum of four uniform random bytes (Irwin-Hall, n = 4) has zero mean and unit variance after scaling
-    and is close to Gaussian except beyond +-3.5 sigma, where it is cut off; for sensor noise on every
+    and is close to Gaussian (P(|x| < 1) = 0.668 instead of 0.683) but cut off beyond +-3.5 sigma; for noise on every
     pixel of every frame the speed matters more than the far tails.
     """
     n = int(np.prod(shape))
