@@ -406,7 +406,8 @@ def _gen_facade(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
             stone = np.float32(rng.uniform(0.6, 0.8) * np.array([1.0, 0.96, 0.88]))
             img[r0:] = _stone_blocks(rng, x, z[r0:] - z_gf_top, stone)
             band = _paint_rect(img, x, z, 0, width_m, z_gf_top, z_gf_top + 0.25)
-            img[band] = np.float32(rng.uniform(0.3, 0.6, 3))
+            band_rgb = spec.param("band_rgb", None)
+            img[band] = np.float32(band_rgb if band_rgb is not None else rng.uniform(0.3, 0.6, 3))
             rs, _ = _paint_rect(img, x, z, 0, width_m, wall_h - zoff - 0.4, wall_h - zoff + 1)
             img[rs] = img[rs] * 0.55
             door_col = len(cols) // 2 if door else -1

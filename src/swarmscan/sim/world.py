@@ -347,7 +347,7 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
     facade_params = dict(
         ground_floor_m=cfg.ground_floor_height_m, floor_m=cfg.floor_height_m, window_w_m=cfg.window_width_m,
         window_h_m=cfg.window_height_m, window_sill_m=cfg.window_sill_m, window_spacing_m=cfg.window_spacing_m,
-        frame_rgb=frame, palette=palette,
+        frame_rgb=frame, palette=palette, band_rgb=tuple(round(float(c), 3) for c in rng.uniform(0.3, 0.6, 3)),
     )
 
     def add_block(name, bmin, bmax, seed_base, skip=("-z",), door_face="-y"):
