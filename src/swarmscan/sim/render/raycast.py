@@ -72,7 +72,17 @@ class RayCastRenderer:
                         "install the render extra (pip install 'swarmscan[render]')")
         self.intersector = RayMeshIntersector(self.mesh)
         self.face_normals = N[F[:, 0]].astype(np.float64)
-        self.tex_keys = [p.texture for p in world.parts]
+        # Texture coordinates are affine on each (planar) triangle: uv = uv0 + (p - v0) @ G, G (3, 2) per face.
+        v0, v1, v2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        E = np.stack([v1 - v0, v2 - v0], axis=2)  # (M, 3, 2)
+        uv0, uv1, uv2 = (UV[F[:, k]].astype(np.float64) for k in range(3))
+        dUV = np.stack([uv1 - uv0, uv2 - uv0], axis=2)  # (M, 2, 2)
+        self.uv_grad = np.transpose(dUV @ np.linalg.pinv(E), (0, 2, 1))  # (M, 3, 2)
+        self.uv0, self.v0 = uv0, v0
+        self.tex_keys = sorted({p.texture for p in world.parts})
+        key_index = {k: i for i, k in enumerate(self.tex_keys)}
+        self.tex_of_face = np.array([key_index[p.texture] for p in world.parts], np.int64)[part_of_face]
+        self.light_of_face = base.shade_factor(self.face_normals, world.sun_dir_world)
         self._pyramids: dict[str, list[np.ndarray]] = {}
         log.info("ray-cast renderer ready: %d triangles in %.2f s", len(F), time.perf_counter() - t0)
 
@@ -83,66 +93,65 @@ class RayCastRenderer:
             self._pyramids[key] = pyr
         return pyr
 
-    def cast(self, T_world_cam: Pose, intrinsics: CameraIntrinsics):
-        """Hits of every pixel ray: (pixel index (K,), triangle (K,), world point (K, 3)) in float64."""
-        d_cam = base.pixel_rays_cam(intrinsics).reshape(-1, 3)
+    def cast(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, d_cam: np.ndarray | None = None):
+        """Hits of the pixel rays: pixel index (K,), triangle (K,), world point (K, 3) and ray (K, 3), float64.
+
+        ``d_cam`` (H*W, 3): camera-frame rays with z = 1 (default: through every pixel centre).
+        """
+        if d_cam is None:
+            d_cam = base.pixel_rays_cam(intrinsics).reshape(-1, 3)
         d_world = d_cam @ T_world_cam.R.T
         d_unit = d_world / np.linalg.norm(d_world, axis=1, keepdims=True)
         origins = np.broadcast_to(T_world_cam.t, d_unit.shape)
-        tri, ray, _loc = self.intersector.intersects_id(origins, d_unit, multiple_hits=False, return_locations=True)
+        tri, ray = self.intersector.intersects_id(origins, d_unit, multiple_hits=False, return_locations=False)
         tri = np.asarray(tri, np.int64)
         ray = np.asarray(ray, np.int64)
-        # Refine in float64: intersect each ray with its triangle's plane.
+        # Refine in float64: intersect each ray with its triangle's plane (the ray's z = 1 makes s the z-depth).
         n = self.face_normals[tri]
-        p0 = self.V[self.F[tri, 0]]
         d = d_world[ray]
-        s = np.einsum("ij,ij->i", n, p0 - T_world_cam.t) / np.einsum("ij,ij->i", n, d)
-        pts = T_world_cam.t + d * s[:, None]
-        keep = s * d_cam[ray, 2] > base.NEAR_M
-        return ray[keep], tri[keep], pts[keep], d_world[ray][keep]
+        s = np.einsum("ij,ij->i", n, self.v0[tri] - T_world_cam.t) / np.einsum("ij,ij->i", n, d)
+        keep = s > base.NEAR_M
+        ray, tri, d, s = ray[keep], tri[keep], d[keep], s[keep]
+        return ray, tri, T_world_cam.t + d * s[:, None], d
 
     def render(self, T_world_cam: Pose, intrinsics: CameraIntrinsics) -> base.RenderResult:
-        import trimesh
-
         W, H = intrinsics.width, intrinsics.height
-        ray, tri, pts, d_world = self.cast(T_world_cam, intrinsics)
-        d_cam_all = base.pixel_rays_cam(intrinsics).reshape(-1, 3)
-        dirs_world = d_cam_all @ T_world_cam.R.T
+        d_cam = base.pixel_rays_cam(intrinsics).reshape(-1, 3)
+        ray, tri, pts, d_world = self.cast(T_world_cam, intrinsics, d_cam)
+        dirs_world = d_cam @ T_world_cam.R.T
         dirs_world /= np.linalg.norm(dirs_world, axis=1, keepdims=True)
         rgb = base.sky_rgb(dirs_world)
         depth = np.full(W * H, np.inf, np.float32)
         z = (pts - T_world_cam.t) @ T_world_cam.R[:, 2]
         depth[ray] = z.astype(np.float32)
         if len(tri):
-            bary = trimesh.triangles.points_to_barycentric(self.V[self.F[tri]], pts)
-            uv = np.einsum("ij,ijk->ik", bary, self.UV[self.F[tri]].astype(np.float64))
+            uv = self.uv0[tri] + np.einsum("ij,ijk->ik", pts - self.v0[tri], self.uv_grad[tri])
             n = self.face_normals[tri]
-            dn = d_world / np.linalg.norm(d_world, axis=1, keepdims=True)
-            cos_inc = np.clip(np.abs(np.einsum("ij,ij->i", n, dn)), 1e-3, 1.0)
+            cos_inc = np.clip(np.abs(np.einsum("ij,ij->i", n, dirs_world[ray])), 1e-3, 1.0)
             # Pixel footprint on the surface, metres (minor axis z/f, stretched by 1/sqrt(cos) as a compromise).
             foot_m = z / (0.5 * (intrinsics.fx + intrinsics.fy)) / np.sqrt(cos_inc)
-            part = self.part_of_face[tri]
+            tex = self.tex_of_face[tri]
             colour = np.zeros((len(tri), 3))
-            keys = np.array(self.tex_keys, dtype=object)[part]
-            for key in set(keys.tolist()):
-                m = keys == key
+            order = np.argsort(tex, kind="stable")
+            bounds = np.flatnonzero(np.diff(tex[order])) + 1
+            for idx in np.split(order, bounds):
+                key = self.tex_keys[int(tex[idx[0]])]
                 spec = self.world.texture_specs[key]
                 pyr = self._pyramid(key)
                 tpm = spec.width_px / spec.size_m[0]
-                lod = np.log2(np.maximum(foot_m[m] * tpm, 1.0))
+                lod = np.log2(np.maximum(foot_m[idx] * tpm, 1.0))
                 l0 = np.clip(np.floor(lod).astype(int), 0, len(pyr) - 1)
                 frac = np.clip(lod - l0, 0, 1)
-                out = np.zeros((int(m.sum()), 3))
-                idx = np.nonzero(m)[0]
+                out = np.zeros((len(idx), 3))
                 for lvl in np.unique(l0):
                     sel = l0 == lvl
-                    a = _bilinear(pyr[lvl], uv[idx[sel], 0], uv[idx[sel], 1], spec.tiled)
-                    b = _bilinear(pyr[min(lvl + 1, len(pyr) - 1)], uv[idx[sel], 0], uv[idx[sel], 1], spec.tiled)
+                    u, v = uv[idx[sel], 0], uv[idx[sel], 1]
+                    a = _bilinear(pyr[lvl], u, v, spec.tiled)
+                    b = _bilinear(pyr[min(lvl + 1, len(pyr) - 1)], u, v, spec.tiled)
                     f = frac[sel][:, None]
                     out[sel] = a * (1 - f) + b * f
-                colour[m] = out / 255.0
-            light = base.shade_factor(self.N[self.F[tri, 0]].astype(np.float64), self.world.sun_dir_world)
-            rgb[ray] = np.minimum(colour * light[:, None], 1.0)
+                colour[idx] = out / 255.0
+            rgb[ray] = np.minimum(colour * self.light_of_face[tri][:, None], 1.0)
         img = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(H, W, 3)
         return base.RenderResult(img, depth.reshape(H, W))
 
