@@ -8,6 +8,7 @@ shared renderer. Prints texture generation / renderer set-up time, fps per confi
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import time
@@ -29,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="auto", choices=["auto", "gl", "raycast"])
     ap.add_argument("--frames", type=int, default=60, help="frames per camera and configuration")
     ap.add_argument("--effects", action="store_true", help="include the camera model (noise, exposure)")
+    ap.add_argument("--anisotropy", type=float, default=16.0, help="GL anisotropic filtering (1 = trilinear only)")
     args = ap.parse_args(argv)
 
     if args.scenario:
@@ -45,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     world.load_all_textures()
     t_tex = time.perf_counter() - t0
     t0 = time.perf_counter()
-    renderer = make_renderer(world, args.backend)
+    renderer = make_renderer(world, args.backend, anisotropy=args.anisotropy)
     t_setup = time.perf_counter() - t0
     print(f"world {tuple(wcfg.size_m)} m, {len(world.parts)} parts, {len(world.texture_specs)} textures "
           f"({sum(s.width_px * s.height_px for s in world.texture_specs.values()) / 1e6:.1f} Mtexels): "
@@ -74,18 +76,21 @@ def main(argv: list[str] | None = None) -> int:
         for n_cam in (1, 3):
             renderer.render(pose(0, 0), K)  # warm-up (framebuffer allocation)
             t0 = time.perf_counter()
+            c0 = time.process_time()
             for i in range(args.frames):
                 for c in range(n_cam):
                     res = renderer.render(pose(c, i), K)
                     if effects is not None:
                         effects.apply(res.rgb, i * 0.1)
             dt = time.perf_counter() - t0
+            cpu_ms = (time.process_time() - c0) / (args.frames * n_cam) * 1000.0
             fps = args.frames * n_cam / dt
             rows.append((K.width, K.height, n_cam, fps, fps / n_cam))
             print(f"{K.width}x{K.height}  cameras={n_cam}  {fps:7.1f} frames/s total  "
-                  f"{fps / n_cam:6.1f} frames/s per camera")
+                  f"{fps / n_cam:6.1f} frames/s per camera  ({cpu_ms:.1f} ms CPU a frame, all threads)")
     renderer.close()
-    print(f"peak RSS {_peak_rss_mb():.0f} MB")
+    print(f"peak RSS {_peak_rss_mb():.0f} MB; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          "(other processes slow the wall-clock figures)")
     return 0
 
 
