@@ -154,3 +154,18 @@ def test_make_renderer_backends(plain_world):
     r = make_renderer(plain_world, "auto")
     assert r.name in ("gl", "raycast")
     r.close()
+
+
+def test_missing_egl_falls_back_to_the_ray_caster_with_a_clear_message(plain_world, monkeypatch, caplog):
+    import moderngl
+
+    def no_egl(*args, **kwargs):
+        raise Exception("libEGL.so.1: cannot open shared object file: No such file or directory")
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", no_egl)
+    with pytest.raises(RenderError, match="libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"):
+        make_renderer(plain_world, "gl")
+    with caplog.at_level("WARNING"):
+        r = make_renderer(plain_world, "auto")
+    assert r.name == "raycast"
+    assert any("ray caster" in rec.getMessage() and "libegl1" in rec.getMessage() for rec in caplog.records)
