@@ -30,6 +30,7 @@ from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitc
 from swarmscan.perception.features import to_gray
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
+from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig
 
 logger = logging.getLogger(__name__)
@@ -43,6 +44,10 @@ class LocalizerConfig:
     """Visual odometry front-end."""
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     """Constant-velocity filter noise."""
+    scale: ScaleConfig = field(default_factory=ScaleConfig)
+    """Correction of the map scale from the barometer on climbs."""
+    use_baro_scale: bool = True
+    """Correct the map scale from the barometer (else the bootstrap scale stays)."""
     pnp_min_points: int = 12
     """Fewer landmarks in view than this: no PnP, the filter coasts on telemetry."""
     pnp_reprojection_px: float = 2.0
@@ -51,8 +56,13 @@ class LocalizerConfig:
     """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
     pnp_max_rotation_jump_rad: float = np.radians(2.5)
     """A PnP rotation farther than this from the IMU prediction is rejected."""
-    pnp_rotation_weight: float = 0.3
-    """Weight of the PnP rotation against the IMU/gimbal prediction (1 = PnP only, 0 = IMU only)."""
+    rotation_lowpass_s: float = 1.5
+    """Complementary filter on rotation: the PnP rotation gives the fast part, the IMU/gimbal prediction pulls
+    it towards itself with this time constant (its white noise averages out, PnP's slow map error does not
+    accumulate), seconds; 0 = PnP rotation alone."""
+    bootstrap_baseline_m: float = 0.8
+    """The first landmarks are triangulated once the drone has moved this far from its start (the map's
+    scale comes from the telemetry over this baseline, so longer is better), metres."""
     yaw_bias_gain: float = 0.005
     """Per-PnP low-pass gain of the IMU yaw-bias estimate."""
     min_parallax_rad: float = np.radians(1.5)
@@ -171,10 +181,17 @@ class DroneLocalizer:
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, flow disp, map position xy)
         self._t_s: float | None = None
+        self._t_frame: float | None = None
         self._last_att: np.ndarray | None = None
         self._last_v_world: np.ndarray | None = None
         self._last_height_m: float | None = None
+        self._frame_yaw_imu = 0.0
+        self._frame_height_m: float | None = None
+        self._p_start = T_world_cam_start.t.copy()
+        self.scale_observer = BaroScaleObserver(self.config.scale)
         self._kf_pose: Pose | None = None
+        self._boot: tuple[Pose, dict[int, np.ndarray]] | None = None
+        self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
         self._gimbal_pitch = T_world_cam_start.yaw_pitch_roll()[1]
         self.n_frames = 0
 
@@ -183,6 +200,7 @@ class DroneLocalizer:
         return _wrap(float(att[2]) - (self._yaw_bias or 0.0))
 
     def _apply_telemetry(self, telemetry: list[Telemetry]) -> None:
+        yaws, heights = [], []
         for tm in sorted(telemetry, key=lambda m: m.t_s):
             att = np.asarray(tm.attitude_rpy_rad, float)
             if self._yaw_bias is None:
@@ -199,6 +217,7 @@ class DroneLocalizer:
                 if self._last_v_world is not None:
                     self._flow_disp_world += self._last_v_world[:2] * dt
             self._last_att = att
+            yaws.append(float(att[2]))
             yaw = self._yaw_est(att)
             c, s = np.cos(yaw), np.sin(yaw)
             v = np.asarray(tm.velocity_flu_mps, float)
@@ -211,6 +230,7 @@ class DroneLocalizer:
                 self.kf.update_velocity(v_world)
             if self.config.use_height and np.isfinite(tm.height_m):
                 self._last_height_m = float(tm.height_m)
+                heights.append(float(tm.height_m))
                 if self._height_offset_m is None:
                     self._height_offset_m = float(self.kf.x[2] - tm.height_m)
                 if self.kf.update_height(tm.height_m + self._height_offset_m):
@@ -221,11 +241,15 @@ class DroneLocalizer:
                         logger.info("height reference re-based (terrain under the drone changed?)")
                         self._height_offset_m = float(self.kf.x[2] - tm.height_m)
                         self._height_rejects = 0
+        self._frame_height_m = float(np.mean(heights)) if heights else None
+        if yaws:  # circular mean of this frame's IMU yaw samples
+            self._frame_yaw_imu = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))
 
     def _predicted_rotation(self, frame: CameraFrame) -> np.ndarray:
         if self._last_att is None:
             return self.R_world_cam
-        return R_world_cam_from_yaw_pitch(self._yaw_est(self._last_att), float(frame.gimbal_pitch_rad))
+        return R_world_cam_from_yaw_pitch(self._yaw_est(np.array([0.0, 0.0, self._frame_yaw_imu])),
+                                          float(frame.gimbal_pitch_rad))
 
     # ----------------------------------------------------------------- PnP
     def _pnp(self, obj: np.ndarray, img: np.ndarray, R_guess: np.ndarray, p_guess: np.ndarray,
@@ -309,15 +333,17 @@ class DroneLocalizer:
         t, *_ = np.linalg.lstsq(A * w[:, None], b * w, rcond=None)
         return -R_wc @ t
 
-    def _fused_rotation(self, R_pnp: np.ndarray, R_pred: np.ndarray) -> np.ndarray:
-        """Blend of the PnP rotation and the IMU/gimbal prediction (weight ``pnp_rotation_weight`` on PnP)."""
+    def _fused_rotation(self, R_pnp: np.ndarray, R_pred: np.ndarray, dt_s: float) -> np.ndarray:
+        """Complementary filter: PnP rotation corrected by the low-passed difference to the IMU prediction."""
         from scipy.spatial.transform import Rotation
 
-        w = self.config.pnp_rotation_weight
-        if self._last_att is None or w >= 1.0:
+        tau = self.config.rotation_lowpass_s
+        if self._last_att is None or tau <= 0:
             return R_pnp
-        rv = Rotation.from_matrix(R_pred.T @ R_pnp).as_rotvec()
-        return R_pred @ Rotation.from_rotvec(w * rv).as_matrix()
+        rv = Rotation.from_matrix(R_pnp.T @ R_pred).as_rotvec()
+        g = float(np.clip(dt_s / tau, 0.0, 1.0))
+        self._rot_corr = self._rot_corr + g * (rv - self._rot_corr)
+        return R_pnp @ Rotation.from_rotvec(self._rot_corr).as_matrix()
 
     def _learn_yaw_bias(self, R_pnp: np.ndarray) -> None:
         if self._last_att is None:
@@ -326,7 +352,7 @@ class DroneLocalizer:
         if np.hypot(x[0], x[1]) < 0.5:
             return
         yaw_cam = float(np.arctan2(x[0], -x[1]))
-        meas = _wrap(float(self._last_att[2]) - yaw_cam)
+        meas = _wrap(self._frame_yaw_imu - yaw_cam)
         b = self._yaw_bias or 0.0
         self._yaw_bias = _wrap(b + self.config.yaw_bias_gain * _wrap(meas - b))
 
@@ -334,6 +360,19 @@ class DroneLocalizer:
         self.R_world_cam = R_wc
         if self.kf.update_position(c_world, np.eye(3) * std_m ** 2):
             self._learn_flow_scale_and_height(c_world)
+
+    def _rescale(self, b: float) -> None:
+        """Scale everything metric the localizer holds by ``b`` about the start position."""
+        p0 = self._p_start
+        n = self.landmarks.n
+        self.landmarks.xyz[:n] = p0 + b * (self.landmarks.xyz[:n] - p0)
+        self.kf.x[:3] = p0 + b * (self.kf.x[:3] - p0)
+        if self._kf_pose is not None:
+            self._kf_pose = Pose(self._kf_pose.R, p0 + b * (self._kf_pose.t - p0))
+        if self._boot is not None:
+            self._boot = (Pose(self._boot[0].R, p0 + b * (self._boot[0].t - p0)), self._boot[1])
+        self._scale_hist = []
+        self.scale_observer.rescale_buffer(b, float(p0[2]))
 
     # ----------------------------------------------------------------- re-finding the older map
     def _refind(self, gray: np.ndarray, T_world_cam: Pose, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -405,6 +444,8 @@ class DroneLocalizer:
             raise InputDataError(f"DroneLocalizer.update needs a CameraFrame, got {type(frame).__name__}")
         c = self.config
         self.n_frames += 1
+        dt_frame = 0.0 if self._t_frame is None else max(0.0, frame.t_s - self._t_frame)
+        self._t_frame = frame.t_s
         self._apply_telemetry(telemetry)
         if self._t_s is None:
             self._t_s = frame.t_s
@@ -427,7 +468,7 @@ class DroneLocalizer:
                                            self.kf.position)
             if ok:
                 self._learn_yaw_bias(R_wc)
-                R_wc = self._fused_rotation(R_wc, R_pred)
+                R_wc = self._fused_rotation(R_wc, R_pred, dt_frame)
                 obj_in = self.landmarks.xyz[tracks.landmark[sel[inl]]]
                 c_w = self._translation_given_rotation(R_wc, obj_in, tracks.px[sel[inl]].astype(float), c_w)
                 self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
@@ -441,6 +482,11 @@ class DroneLocalizer:
                     step.prev_kf_px = step.prev_kf_px[~bad]
         if status != "map":
             self.R_world_cam = R_pred if not first else self.R_world_cam
+        if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None:
+            b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m)
+            if b is not None:
+                self._rescale(b)
+                T_vis = Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
         T = Pose(self.R_world_cam, self.kf.position)
         new_xyz = np.zeros((0, 3))
         new_rgb = np.zeros((0, 3), np.uint8)
@@ -454,7 +500,7 @@ class DroneLocalizer:
             if n_refound >= c.anchor_min_points:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
                 if ok:
-                    R_wc = self._fused_rotation(R_wc, R_pred)
+                    R_wc = self._fused_rotation(R_wc, R_pred, dt_frame)
                     c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl], c_w)
                     self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m)
                     T = Pose(self.R_world_cam, self.kf.position)
@@ -474,11 +520,21 @@ class DroneLocalizer:
                 found_ids = found_ids[:0]
             # 3. triangulate tracks seen at the previous keyframe
             T_tri = T_vis if T_vis is not None else T
-            if self._kf_pose is not None and step.prev_kf_px is not None and len(tracks):
-                has_prev = np.isfinite(step.prev_kf_px[:, 0])
+            ref_pose, ref_px = self._kf_pose, step.prev_kf_px
+            if self.landmarks.n == 0:  # bootstrap: wait for a long baseline from the first frame (scale!)
+                if self._boot is None:
+                    self._boot = (T_tri, dict(zip(tracks.ids.tolist(), tracks.px.astype(float), strict=True)))
+                    ref_pose = None
+                elif np.linalg.norm(T_tri.t - self._boot[0].t) < c.bootstrap_baseline_m:
+                    ref_pose = None
+                else:
+                    ref_pose = self._boot[0]
+                    ref_px = np.array([self._boot[1].get(int(i), (np.nan, np.nan)) for i in tracks.ids], float)
+            if ref_pose is not None and ref_px is not None and len(tracks):
+                has_prev = np.isfinite(ref_px[:, 0])
                 idx = np.flatnonzero(has_prev)
                 if idx.size:
-                    X, inv_d, par, err = triangulate(self.intrinsics, self._kf_pose, T_tri, step.prev_kf_px[idx],
+                    X, inv_d, par, err = triangulate(self.intrinsics, ref_pose, T_tri, ref_px[idx],
                                                      tracks.px[idx].astype(float))
                     track_px, track_inv = tracks.px[idx].astype(float), inv_d
                     depth = np.where(inv_d > 1e-9, 1.0 / np.maximum(inv_d, 1e-9), np.inf)
