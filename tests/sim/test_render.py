@@ -169,3 +169,31 @@ def test_missing_egl_falls_back_to_the_ray_caster_with_a_clear_message(plain_wor
         r = make_renderer(plain_world, "auto")
     assert r.name == "raycast"
     assert any("ray caster" in rec.getMessage() and "libegl1" in rec.getMessage() for rec in caplog.records)
+
+
+def test_sun_shadows_agree_between_gl_and_the_oracle():
+    """The building's shadow: same pixels shadowed in GL (shadow map) and in the ray caster
+    (exact shadow rays), at the brightness ratio the light model predicts."""
+    import dataclasses
+
+    cfg = dataclasses.replace(PLAIN, seed=3)
+    lit_world = build_world(dataclasses.replace(cfg, shadows=False))
+    world = build_world(cfg)
+    K = CameraIntrinsics.from_fov(320, 240, np.radians(90))
+    T = Pose.from_yaw_pitch(np.array([20.0, 16.0, 9.0]), np.radians(-135), np.radians(-40))  # behind-right
+    gl, gl_lit = _gl_or_skip(world), _gl_or_skip(lit_world)
+    try:
+        a, a_lit = gl.render(T, K), gl_lit.render(T, K)
+    finally:
+        gl.close()
+        gl_lit.close()
+    b = RayCastRenderer(world).render(T, K)
+    b_lit = RayCastRenderer(lit_world).render(T, K)
+    ground = np.isfinite(a.depth_m)  # everything but the sky
+    ratio_gl = (a.rgb.astype(float).sum(axis=2) + 1) / (a_lit.rgb.astype(float).sum(axis=2) + 1)
+    ratio_rc = (b.rgb.astype(float).sum(axis=2) + 1) / (b_lit.rgb.astype(float).sum(axis=2) + 1)
+    shadow_gl, shadow_rc = ratio_gl < 0.8, ratio_rc < 0.8
+    assert 0.05 < shadow_rc[ground].mean() < 0.9
+    assert np.mean(shadow_gl[ground] == shadow_rc[ground]) > 0.97
+    # Shadowed ground keeps the ambient share only: 0.55 / (0.55 + 0.55 sin(50 deg)) = 0.566.
+    assert np.median(ratio_rc[shadow_rc & ground]) == pytest.approx(0.566, abs=0.03)

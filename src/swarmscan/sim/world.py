@@ -89,6 +89,8 @@ class WorldConfig:
     """Direction the sunlight comes FROM, CCW from +x, degrees (240: front-left)."""
     sun_elevation_deg: float = 50.0
     """Sun elevation above the horizon, degrees."""
+    shadows: bool = True
+    """Cast sun shadows (balconies, pilasters, neighbours): static, so they are real, stable image features."""
 
     def __post_init__(self) -> None:
         self.size_m = tuple(float(v) for v in self.size_m)  # type: ignore[assignment]

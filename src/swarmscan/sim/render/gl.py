@@ -31,10 +31,12 @@ in vec3 in_normal;
 in vec2 in_uv;
 out vec2 v_uv;
 out vec3 v_normal;
+out vec3 v_world;
 out float v_zcam;
 void main() {
     vec4 pc = T_cam_world * vec4(in_pos, 1.0);
     v_uv = in_uv;
+    v_world = in_pos;
     v_normal = in_normal;
     v_zcam = pc.z;
     gl_Position = P * pc;
@@ -44,21 +46,51 @@ void main() {
 _FRAGMENT = """
 #version 330
 uniform sampler2D tex;
+uniform sampler2DShadow shadow_map;
+uniform mat4 L_world;
+uniform float use_shadows;
+uniform float shadow_offset_m;
+uniform float shadow_bias;
 uniform vec3 sun_dir;
 uniform float ambient;
 uniform float diffuse;
 in vec2 v_uv;
 in vec3 v_normal;
+in vec3 v_world;
 in float v_zcam;
 layout(location = 0) out vec4 out_rgb;
 layout(location = 1) out float out_depth;
 void main() {
     vec3 albedo = texture(tex, v_uv).rgb;
-    float light = ambient + diffuse * max(dot(normalize(v_normal), sun_dir), 0.0);
+    vec3 n = normalize(v_normal);
+    float ndl = max(dot(n, sun_dir), 0.0);
+    float lit = 1.0;
+    if (use_shadows > 0.5 && ndl > 0.0) {
+        // Normal-offset lookup in the sun's orthographic depth map; 2x2 PCF from the comparison sampler.
+        vec4 lc = L_world * vec4(v_world + n * shadow_offset_m, 1.0);
+        vec3 sc = lc.xyz * 0.5 + 0.5;
+        lit = texture(shadow_map, vec3(sc.xy, sc.z - shadow_bias));
+    }
+    float light = ambient + diffuse * ndl * lit;
     out_rgb = vec4(min(albedo * light, vec3(1.0)), 1.0);
     out_depth = v_zcam;
 }
 """
+
+_SHADOW_VERTEX = """
+#version 330
+uniform mat4 L_world;
+in vec3 in_pos;
+void main() { gl_Position = L_world * vec4(in_pos, 1.0); }
+"""
+
+_SHADOW_FRAGMENT = """
+#version 330
+void main() { }
+"""
+
+SHADOW_MAP_PX = 4096
+"""Side of the sun's depth map, texels (70 m of ground: 1.7 cm a texel)."""
 
 _SKY_VERTEX = """
 #version 330
@@ -106,6 +138,29 @@ def create_egl_context():
         if "libEGL" in msg or "libGL" in msg or "cannot open" in msg.lower() or "egl" in msg.lower():
             hint = f"; install the Debian packages {DEBIAN_PACKAGES} (sudo apt-get install {DEBIAN_PACKAGES})"
         raise RenderError(f"cannot create an EGL OpenGL context: {msg}{hint}") from exc
+
+
+def sun_light_matrix(world) -> tuple[np.ndarray, float, float]:
+    """(4, 4) world -> sun clip-space orthographic matrix covering the scene; texel size (m); depth range (m)."""
+    s = np.asarray(world.sun_dir_world, float)
+    fwd = -s / np.linalg.norm(s)  # the light travels along -sun
+    up = np.array([0.0, 0.0, 1.0]) if abs(fwd[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    V = np.concatenate([p.vertices for p in world.parts])
+    a, b, c = V @ right, V @ up, V @ fwd
+    pad = 0.5
+    lo = np.array([a.min() - pad, b.min() - pad, c.min() - pad])
+    hi = np.array([a.max() + pad, b.max() + pad, c.max() + pad])
+    M = np.zeros((4, 4))
+    for i, axis in enumerate((right, up, fwd)):
+        scale = 2.0 / (hi[i] - lo[i])
+        M[i, :3] = axis * scale
+        M[i, 3] = -(lo[i] + hi[i]) / (hi[i] - lo[i])
+    M[3, 3] = 1.0
+    texel_m = float(max(hi[0] - lo[0], hi[1] - lo[1]) / SHADOW_MAP_PX)
+    return M, texel_m, float(hi[2] - lo[2])
 
 
 class GLRenderer:
@@ -169,6 +224,43 @@ class GLRenderer:
             vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")])
             self._batches.append((tex, vao, vbo))
         self._fbos: dict[tuple[int, int], object] = {}
+        self._shadow_tex = None
+        self.prog["use_shadows"].value = 0.0
+        self.prog["shadow_map"].value = 1
+        self.prog["tex"].value = 0
+        if getattr(world.config, "shadows", False):
+            self._make_shadow_map(world)
+
+    def _make_shadow_map(self, world) -> None:
+        """Render the static scene's depth as seen from the sun once; every frame then only looks it up."""
+        import moderngl
+
+        L, texel_m, depth_range_m = sun_light_matrix(world)
+        size = SHADOW_MAP_PX
+        self._shadow_tex = self.ctx.depth_texture((size, size))
+        self._shadow_tex.compare_func = "<="
+        self._shadow_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self._shadow_tex.repeat_x = False
+        self._shadow_tex.repeat_y = False
+        fbo = self.ctx.framebuffer(depth_attachment=self._shadow_tex)
+        sprog = self.ctx.program(vertex_shader=_SHADOW_VERTEX, fragment_shader=_SHADOW_FRAGMENT)
+        Lb = np.ascontiguousarray(L.T, dtype=np.float32).tobytes()
+        sprog["L_world"].write(Lb)
+        fbo.use()
+        self.ctx.viewport = (0, 0, size, size)
+        fbo.clear(depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
+        for _tex, _vao, vbo in self._batches:
+            svao = self.ctx.vertex_array(sprog, [(vbo, "3f 20x", "in_pos")])
+            svao.render(moderngl.TRIANGLES)
+            svao.release()
+        fbo.release()
+        sprog.release()
+        self.prog["L_world"].write(Lb)
+        self.prog["use_shadows"].value = 1.0
+        self.prog["shadow_offset_m"].value = float(2.0 * texel_m)
+        self.prog["shadow_bias"].value = float(1.0 * texel_m / depth_range_m)
 
     def _fbo(self, w: int, h: int):
         fbo = self._fbos.get((w, h))
@@ -204,6 +296,8 @@ class GLRenderer:
         # GL matrices are column-major: write the transposes.
         self.prog["T_cam_world"].write(np.ascontiguousarray(T_cam_world.T, dtype=np.float32).tobytes())
         self.prog["P"].write(np.ascontiguousarray(P.T, dtype=np.float32).tobytes())
+        if self._shadow_tex is not None:
+            self._shadow_tex.use(1)
         for tex, vao, _ in self._batches:
             tex.use(0)
             vao.render(moderngl.TRIANGLES)
@@ -231,6 +325,9 @@ class GLRenderer:
             vbo.release()
         for tex in self._textures.values():
             tex.release()
+        if self._shadow_tex is not None:
+            self._shadow_tex.release()
+            self._shadow_tex = None
         self._batches.clear()
         self._textures.clear()
 

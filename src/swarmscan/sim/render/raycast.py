@@ -151,7 +151,17 @@ class RayCastRenderer:
                     f = frac[sel][:, None]
                     out[sel] = a * (1 - f) + b * f
                 colour[idx] = out / 255.0
-            rgb[ray] = np.minimum(colour * self.light_of_face[tri][:, None], 1.0)
+            light = self.light_of_face[tri]
+            if getattr(self.world.config, "shadows", False):
+                light = light.copy()
+                sun = np.asarray(self.world.sun_dir_world, float)
+                facing = np.flatnonzero(self.face_normals[tri] @ sun > 0)
+                if len(facing):
+                    origins = pts[facing] + self.face_normals[tri[facing]] * 1e-3
+                    blocked = self.intersector.intersects_any(origins, np.broadcast_to(sun, origins.shape))
+                    sh = facing[np.asarray(blocked, bool)]
+                    light[sh] = base.AMBIENT
+            rgb[ray] = np.minimum(colour * light[:, None], 1.0)
         img = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(H, W, 3)
         return base.RenderResult(img, depth.reshape(H, W))
 
