@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,7 +76,7 @@ def default_output(source: Path) -> Path:
 
 
 def _record_to_dict(r: ImageRecord) -> dict:
-    d = {"name": r.name, "path": str(r.path), "camera_key": r.camera_key, "intrinsics": r.intrinsics.to_dict(),
+    d = {"name": r.name, "camera_key": r.camera_key, "intrinsics": r.intrinsics.to_dict(),
          "intrinsics_known": r.intrinsics_known, "pos_std_m": r.pos_std_m, "drone_id": r.drone_id, "seq": r.seq,
          "t_s": r.t_s, "prior": None}
     if r.T_world_cam_prior is not None:
@@ -84,23 +85,33 @@ def _record_to_dict(r: ImageRecord) -> dict:
     return d
 
 
-def _record_from_dict(d: dict) -> ImageRecord:
+def _record_from_dict(d: dict, image_root: Path) -> ImageRecord:
     prior = None
     if d.get("prior"):
         prior = Pose.from_quat_xyzw(np.array(d["prior"]["t"]), np.array(d["prior"]["q_xyzw"]))
-    return ImageRecord(d["name"], Path(d["path"]), d["camera_key"], CameraIntrinsics.from_dict(d["intrinsics"]),
+    return ImageRecord(d["name"], image_root / d["name"], d["camera_key"], CameraIntrinsics.from_dict(d["intrinsics"]),
                        bool(d["intrinsics_known"]), prior, float(d["pos_std_m"]), d["drone_id"], int(d["seq"]),
                        float(d["t_s"]))
 
 
+def _portable(path: Path, base: Path) -> str:
+    """``path`` relative to ``base`` (so a moved run folder still resumes), absolute if unrelated."""
+    try:
+        return Path(os.path.relpath(Path(path).resolve(), Path(base).resolve())).as_posix()
+    except ValueError:  # different drives
+        return str(Path(path).resolve())
+
+
 def save_manifest(path: Path, images: ImageSet) -> None:
-    atomic_write_json(path, {"image_root": str(images.image_root), "source": images.source,
+    """Image list of the import stage; the image root is stored relative to the manifest's folder."""
+    atomic_write_json(path, {"image_root": _portable(images.image_root, Path(path).parent), "source": images.source,
                              "images": [_record_to_dict(r) for r in images.records]})
 
 
 def load_manifest(path: Path) -> ImageSet:
     d = json.loads(Path(path).read_text())
-    return ImageSet(Path(d["image_root"]), tuple(_record_from_dict(r) for r in d["images"]), d["source"])
+    root = (Path(path).parent / d["image_root"]).resolve()
+    return ImageSet(root, tuple(_record_from_dict(r, root) for r in d["images"]), d["source"])
 
 
 def _source_inputs(source: Path, out_root: Path) -> list[Path]:
@@ -183,7 +194,7 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
     stages = [
         Stage("import", do_import, lambda: _source_inputs(source, out_root), [paths.manifest],
               {"skip_bad": cfg.skip_bad_images, "hfov": cfg.default_hfov_deg, "min": cfg.min_images,
-               "source": str(source.resolve())}),
+               "source": _portable(source, out_root)}),
         Stage("features", do_features, after("import"), [paths.database],
               {"features": c["features"], "priors": cfg.mapping.use_pose_priors,
                "std": cfg.mapping.default_prior_std_m, "refine": cfg.mapping.refine_intrinsics}),
