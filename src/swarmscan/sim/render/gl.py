@@ -95,7 +95,7 @@ SHADOW_MAP_PX = 4096
 _SKY_VERTEX = """
 #version 330
 in vec2 in_xy;
-void main() { gl_Position = vec4(in_xy, 0.0, 1.0); }
+void main() { gl_Position = vec4(in_xy, 1.0, 1.0); }  // at the far plane: drawn only where nothing is
 """
 
 _SKY_FRAGMENT = """
@@ -286,13 +286,10 @@ class GLRenderer:
         self.ctx.viewport = (0, 0, W, H)
         T_cam_world = T_world_cam.inverse().matrix
         P = base.gl_projection(intrinsics)
-        # Sky first, without depth test; then the scene over it.
-        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        self.sky_prog["R_world_cam"].write(np.ascontiguousarray(T_world_cam.R.T, dtype=np.float32).tobytes())
-        self.sky_prog["fxfycxcy"].value = (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
-        fbo.clear(depth=1.0)
-        self.sky_vao.render(moderngl.TRIANGLES)
+        self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        fbo.clear(depth=1.0)
         # GL matrices are column-major: write the transposes.
         self.prog["T_cam_world"].write(np.ascontiguousarray(T_cam_world.T, dtype=np.float32).tobytes())
         self.prog["P"].write(np.ascontiguousarray(P.T, dtype=np.float32).tobytes())
@@ -301,6 +298,12 @@ class GLRenderer:
         for tex, vao, _ in self._batches:
             tex.use(0)
             vao.render(moderngl.TRIANGLES)
+        # Sky last, at the far plane with "<=": only pixels no geometry covered run its shader.
+        self.ctx.depth_func = "<="
+        self.sky_prog["R_world_cam"].write(np.ascontiguousarray(T_world_cam.R.T, dtype=np.float32).tobytes())
+        self.sky_prog["fxfycxcy"].value = (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
+        self.sky_vao.render(moderngl.TRIANGLES)
+        self.ctx.depth_func = "<"
         rgba = np.frombuffer(fbo.read(components=4, attachment=0, alignment=1), np.uint8).reshape(H, W, 4)
         depth = np.frombuffer(fbo.read(components=1, attachment=1, dtype="f4", alignment=1), np.float32)
         depth = depth.reshape(H, W).copy()
