@@ -77,6 +77,8 @@ class DenseConfig:
     """Fusion voxel size, metres; None: 1.5 x the median pixel footprint."""
     min_views: int = 2
     """A fused point must be seen by this many distinct stereo pairs."""
+    min_texture_std: float = 2.5
+    """Pixels whose 7x7 grey-level standard deviation is below this are not trusted (sky, flat paint)."""
 
 
 @dataclass

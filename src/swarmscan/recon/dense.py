@@ -175,9 +175,14 @@ def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, 
     gl = cv2.cvtColor(rect[0][0], cv2.COLOR_RGB2GRAY)
     gr = cv2.cvtColor(rect[1][0], cv2.COLOR_RGB2GRAY)
     disp = sgbm.compute(gl, gr).astype(np.float32) / 16.0
+    # Texture mask: SGBM "matches" flat regions (sky, plain paint) at arbitrary depths.
+    g = gl.astype(np.float32)
+    mean = cv2.boxFilter(g, -1, (7, 7))
+    var = cv2.boxFilter(g * g, -1, (7, 7)) - mean * mean
+    textured = var > cfg.min_texture_std ** 2
     vv, uu = np.mgrid[0:H:stride, 0:W:stride]
     d = disp[vv, uu]
-    ok = (d > d_min + 0.5) & (d < d_min + n_disp - 1) & rect[0][1][vv, uu]
+    ok = (d > d_min + 0.5) & (d < d_min + n_disp - 1) & rect[0][1][vv, uu] & textured[vv, uu]
     u_r = uu - d
     ok &= (u_r >= 0) & (u_r <= W - 1)
     ok[ok] &= rect[1][1][vv[ok], np.clip(np.round(u_r[ok]).astype(int), 0, W - 1)]
