@@ -194,20 +194,26 @@ class World:
     """(3,) unit vector pointing TO the sun."""
     _images: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
-    def texture_image(self, key: str) -> np.ndarray:
-        """(H, W, 3) uint8 image of texture ``key``, generated or read from the disk cache on first use."""
+    def texture_image(self, key: str, keep: bool = True) -> np.ndarray:
+        """(H, W, 3) uint8 image of texture ``key``, generated or read from the disk cache on first use.
+
+        ``keep=False`` does not hold the image in memory afterwards (the GL renderer uploads and forgets:
+        the paper-size world has ~75 Mtexels).
+        """
         img = self._images.get(key)
         if img is None:
             img = tx.load_or_generate(self.texture_specs[key])
-            self._images[key] = img
+            if keep:
+                self._images[key] = img
         return img
 
-    def load_all_textures(self) -> None:
+    def load_all_textures(self, keep: bool = False) -> None:
+        """Generate (or find in the disk cache) every texture now, e.g. before timing renders."""
         import time
 
         t0 = time.perf_counter()
         for k in self.texture_specs:
-            self.texture_image(k)
+            self.texture_image(k, keep=keep)
         log.info("world textures ready: %d images in %.2f s", len(self.texture_specs), time.perf_counter() - t0)
 
     def building_parts(self) -> list[WorldPart]:

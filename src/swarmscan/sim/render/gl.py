@@ -203,7 +203,7 @@ class GLRenderer:
             groups.setdefault(p.texture, []).append(p)
         for key, parts in groups.items():
             spec = world.texture_specs[key]
-            img = world.texture_image(key)
+            img = world.texture_image(key, keep=False)
             tex = self.ctx.texture((img.shape[1], img.shape[0]), 3, np.ascontiguousarray(img).tobytes(), alignment=1)
             if mipmaps:
                 tex.build_mipmaps()

@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 def _mip_pyramid(img: np.ndarray) -> list[np.ndarray]:
     import cv2
 
-    levels = [img.astype(np.float32)]
+    levels = [img]  # uint8: a float pyramid of the paper-size world would take over a gigabyte
     while min(levels[-1].shape[:2]) > 1:
         h, w = levels[-1].shape[:2]
         levels.append(cv2.resize(levels[-1], (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA))
@@ -45,8 +45,8 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool) -> np.n
     else:
         xa, xb = np.clip(x0, 0, W - 1), np.clip(x0 + 1, 0, W - 1)
         ya, yb = np.clip(y0, 0, H - 1), np.clip(y0 + 1, 0, H - 1)
-    top = img[ya, xa] * (1 - fx) + img[ya, xb] * fx
-    bot = img[yb, xa] * (1 - fx) + img[yb, xb] * fx
+    top = img[ya, xa].astype(np.float32) * (1 - fx) + img[ya, xb] * fx
+    bot = img[yb, xa].astype(np.float32) * (1 - fx) + img[yb, xb] * fx
     return top * (1 - fy) + bot * fy
 
 
@@ -89,7 +89,7 @@ class RayCastRenderer:
     def _pyramid(self, key: str) -> list[np.ndarray]:
         pyr = self._pyramids.get(key)
         if pyr is None:
-            pyr = _mip_pyramid(self.world.texture_image(key))
+            pyr = _mip_pyramid(self.world.texture_image(key, keep=False))
             self._pyramids[key] = pyr
         return pyr
 
