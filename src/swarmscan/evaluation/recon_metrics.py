@@ -7,7 +7,7 @@
 * completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces and ground
   excluded) that has a reconstructed point within tau; precision at tau and the F-score.
 
-Only points inside the building's box (grown by ``crop_margin_m``, above ``crop_margin_m`` height) are
+Only points inside the building's box (grown by ``crop_margin_m``, higher than ``ground_clearance_m``) are
 judged: the true mesh is the building alone, so ground and neighbours have nothing to be compared with.
 """
 
@@ -39,7 +39,9 @@ class ReconEvalConfig:
     max_samples: int = 100000
     """Points sampled on the true surface for completeness."""
     crop_margin_m: float = 0.25
-    """Reconstructed points farther than this outside the building box (or below this height) are ignored."""
+    """Reconstructed points farther than this outside the building box are ignored (neighbours, far ground)."""
+    ground_clearance_m: float = 0.08
+    """Points lower than this above the building's base are ignored (ground next to the walls)."""
     align: bool = False
     """Also align the model to the truth (similarity from camera centres) before measuring the points."""
     seed: int = 0
@@ -95,9 +97,9 @@ def building_box_of(rf: RunFolder, mesh) -> Box3:
     return Box3(b[0], b[1])
 
 
-def crop_to_building(points: np.ndarray, box: Box3, margin_m: float) -> np.ndarray:
-    keep = box.contains(points, margin_m) & (points[:, 2] >= box.min[2] + margin_m)
-    return keep
+def crop_to_building(points: np.ndarray, box: Box3, margin_m: float, ground_clearance_m: float) -> np.ndarray:
+    """Mask (N,) of points near the building: inside the grown box and above the ground layer."""
+    return box.contains(points, margin_m) & (points[:, 2] >= box.min[2] + ground_clearance_m)
 
 
 def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box3 | None = None) -> dict:
@@ -108,7 +110,7 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
     pts = np.asarray(points, float)
     if box is not None:
         n_all = len(pts)
-        pts = pts[crop_to_building(pts, box, cfg.crop_margin_m)]
+        pts = pts[crop_to_building(pts, box, cfg.crop_margin_m, cfg.ground_clearance_m)]
         log.info("evaluation: %d of %d points inside the building box", len(pts), n_all)
     if len(pts) == 0:
         return {"num_points": 0, "accuracy_median_m": float("nan"), "accuracy_p90_m": float("nan")}

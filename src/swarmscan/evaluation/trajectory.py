@@ -91,6 +91,7 @@ def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt_s: float = 0.02) -> tuple
     ia = np.flatnonzero(dt <= max_dt_s)
     ib = order[choose[ia]]
     _, first = np.unique(ib, return_index=True)
+    first = np.sort(first)  # keep the estimate's time order
     return ia[first], ib[first]
 
 

@@ -1,0 +1,79 @@
+"""Model-against-truth metrics and coverage on synthetic geometry with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from swarmscan.evaluation.coverage import facade_coverage
+from swarmscan.evaluation.recon_metrics import (
+    ReconEvalConfig,
+    camera_metrics,
+    facade_roof_faces,
+    point_cloud_metrics,
+    sample_surface,
+)
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose
+
+
+@pytest.fixture(scope="module")
+def building():
+    m = trimesh.creation.box(extents=(10.0, 6.0, 5.0))
+    m.apply_translation([5.0, 3.0, 2.5])
+    return m, Box3([0, 0, 0], [10, 6, 5])
+
+
+def test_facade_roof_faces_exclude_bottom(building):
+    mesh, _ = building
+    mask = facade_roof_faces(mesh)
+    assert mask.sum() == 10  # 4 walls + roof, two triangles each
+    assert np.all(mesh.face_normals[~mask][:, 2] < -0.9)
+
+
+def test_perfect_cloud_scores_full(building):
+    mesh, box = building
+    pts = sample_surface(mesh, facade_roof_faces(mesh), 1000000, seed=3)  # ~1.5 cm spacing
+    m = point_cloud_metrics(pts, mesh, ReconEvalConfig(max_samples=20000), box)
+    assert m["accuracy_median_m"] < 1e-6
+    assert m["completeness_2cm"] > 0.95 and m["fscore_5cm"] > 0.97  # base 8 cm of the walls is cropped
+
+
+def test_offset_front_facade_only(building):
+    mesh, box = building
+    rng = np.random.default_rng(0)
+    # only the front wall (y = 0), 3 cm in front of it
+    pts = np.column_stack([rng.uniform(0, 10, 50000), np.full(50000, -0.03), rng.uniform(0.08, 5, 50000)])
+    m = point_cloud_metrics(pts, mesh, ReconEvalConfig(max_samples=50000), box)
+    assert m["accuracy_median_m"] == pytest.approx(0.03, abs=1e-3)
+    assert m["precision_2cm"] < 0.01 and m["precision_5cm"] > 0.99
+    front_share = 10 * 5 / (2 * 10 * 5 + 2 * 6 * 5 + 10 * 6)
+    assert m["completeness_5cm"] == pytest.approx(front_share * 4.92 / 5, abs=0.03)
+    assert m["completeness_2cm"] < 0.01
+
+
+def test_points_outside_the_building_are_not_judged(building):
+    mesh, box = building
+    ground = np.column_stack([np.linspace(-20, 30, 1000), np.full(1000, -5.0), np.zeros(1000)])
+    assert point_cloud_metrics(ground, mesh, ReconEvalConfig(), box)["num_points"] == 0
+
+
+def test_camera_metrics_scale_and_frame():
+    rng = np.random.default_rng(2)
+    true = {f"i{k}": Pose(np.eye(3), rng.uniform(-10, 10, 3)) for k in range(20)}
+    sfm = {k: Pose(np.eye(3), 1.01 * p.t + [0.05, 0, 0]) for k, p in true.items()}
+    c = camera_metrics(sfm, true)
+    assert c["sim3_scale"] == pytest.approx(1 / 1.01, rel=1e-6)
+    assert c["scale_error"] == pytest.approx(1 - 1 / 1.01, rel=1e-3)
+    assert c["position_aligned"]["max_m"] < 1e-9 and c["position_mission_frame"]["median_m"] > 0.03
+
+
+def test_coverage_counts_views_and_occlusion(building):
+    mesh, box = building
+    K = CameraIntrinsics.from_fov(320, 240, np.radians(90))
+    front = [Pose.from_yaw_pitch([x, -6.0, 2.5], np.pi / 2, 0.0) for x in (2.0, 5.0, 8.0)]
+    cov = {c.name: c for c in facade_coverage(mesh, box, front, K, cell_m=0.5)}
+    assert cov["front (-y)"].fraction_seen(1) > 0.95
+    assert cov["front (-y)"].counts.max() == 3
+    assert cov["back (+y)"].fraction_seen(1) == 0.0  # hidden behind the building
+    assert cov["roof (+z)"].fraction_seen(1) == 0.0  # level cameras cannot see the roof

@@ -1,0 +1,77 @@
+"""TUM I/O and trajectory errors (paper Table 1 statistics)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmscan.errors import InputDataError
+from swarmscan.evaluation.trajectory import (
+    associate,
+    read_tum,
+    run_trajectory_errors,
+    trajectory_errors,
+    umeyama,
+    write_tum,
+)
+from swarmscan.geometry import Pose
+from swarmscan.run_folder import RunFolder
+
+
+def _helix(n=50):
+    t = np.linspace(0, 10, n)
+    return t, [Pose.from_yaw_pitch([np.cos(a) * 5, np.sin(a) * 5, 0.2 * a], a + np.pi / 2, -0.1) for a in t]
+
+
+def test_tum_roundtrip(tmp_path):
+    t, poses = _helix()
+    write_tum(tmp_path / "a.tum", t, poses)
+    tr = read_tum(tmp_path / "a.tum")
+    assert np.allclose(tr.t_s, t)
+    assert np.allclose(tr.positions, [p.t for p in poses], atol=1e-6)
+    assert np.allclose(tr.poses[7].R, poses[7].R, atol=1e-6)
+    # the format evo reads: 8 numbers a line
+    lines = [x for x in (tmp_path / "a.tum").read_text().splitlines() if not x.startswith("#")]
+    assert all(len(x.split()) == 8 for x in lines)
+
+
+def test_bad_tum_is_input_error(tmp_path):
+    (tmp_path / "b.tum").write_text("0 1 2 3\n")
+    with pytest.raises(InputDataError, match="8 numbers"):
+        read_tum(tmp_path / "b.tum")
+
+
+def test_errors_of_a_known_offset_and_alignment():
+    t, gt = _helix()
+    off = np.array([0.3, -0.4, 0.0])  # 0.5 m
+    est = [Pose(p.R, p.t + off) for p in gt]
+    e = trajectory_errors((t, est), (t, gt))
+    assert e["n"] == len(t)
+    assert e["mae_m"] == pytest.approx(0.5) and e["std_m"] == pytest.approx(0.0, abs=1e-9)
+    assert e["max_m"] == pytest.approx(0.5) and e["ate_rmse_m"] == pytest.approx(0.5)
+    assert trajectory_errors((t, est), (t, gt), align="se3")["mae_m"] < 1e-6
+
+
+def test_sim3_alignment_recovers_scale():
+    rng = np.random.default_rng(1)
+    src = rng.normal(size=(30, 3))
+    R = Pose.from_yaw_pitch([0, 0, 0], 0.7, 0.2).R
+    dst = 2.5 * src @ R.T + [1, 2, 3]
+    s, R_est, t_est = umeyama(src, dst)
+    assert s == pytest.approx(2.5) and np.allclose(R_est, R) and np.allclose(t_est, [1, 2, 3])
+
+
+def test_association_by_time_stamp():
+    ia, ib = associate(np.array([0.0, 0.1, 0.2, 5.0]), np.array([0.101, 0.0, 0.199]), max_dt_s=0.01)
+    assert list(ia) == [0, 1, 2] and list(ib) == [1, 0, 2]
+
+
+def test_run_folder_per_drone(tmp_path):
+    rf = RunFolder(tmp_path)
+    t, gt = _helix()
+    for d, off in (("d0", 0.1), ("d1", 0.2)):
+        write_tum(rf.trajectory(d, "gt"), t, gt)
+        write_tum(rf.trajectory(d, "est"), t, [Pose(p.R, p.t + [off, 0, 0]) for p in gt])
+    res = run_trajectory_errors(tmp_path)
+    assert sorted(res) == ["d0", "d1"]
+    assert res["d0"]["mae_m"] == pytest.approx(0.1) and res["d1"]["mae_m"] == pytest.approx(0.2)

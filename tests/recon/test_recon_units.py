@@ -1,0 +1,122 @@
+"""Pieces of the chain on synthetic data: pair selection, fusion, the stage chain, the manifest."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from swarmscan.errors import InputDataError, ReconstructionError
+from swarmscan.geometry import CameraIntrinsics, Pose
+from swarmscan.recon.dense import estimate_normals, fuse_points
+from swarmscan.recon.pairs import pose_guided_pairs
+from swarmscan.recon.stages import Stage, StageChain
+
+K = CameraIntrinsics.from_fov(640, 480, np.radians(70))
+
+
+def test_pose_guided_pairs_link_overlapping_views_only():
+    # a row of 10 cameras facing the front facade, plus one camera facing away, plus a far one
+    poses = [Pose.from_yaw_pitch([x, -5.0, 2.0], np.pi / 2, 0.0) for x in np.arange(10) * 1.0]
+    poses.append(Pose.from_yaw_pitch([4.0, -5.0, 2.0], -np.pi / 2, 0.0))
+    poses.append(Pose.from_yaw_pitch([100.0, -5.0, 2.0], np.pi / 2, 0.0))
+    pairs = set(pose_guided_pairs(poses, [K] * len(poses), 5.0, max_neighbors=20, min_overlap=0.15))
+    assert (0, 1) in pairs and (3, 5) in pairs
+    assert (0, 9) not in pairs  # 9 m apart, footprint 7 m wide: no overlap
+    assert not any(10 in p for p in pairs)  # looks the other way
+    assert not any(11 in p for p in pairs)  # far away
+    assert len(pairs) < 45
+
+
+def test_pose_guided_pairs_across_drones_and_streams():
+    a = [Pose.from_yaw_pitch([x, -5.0, 2.0], np.pi / 2, 0.0) for x in np.arange(5) * 1.0]
+    b = [Pose.from_yaw_pitch([x, -5.0, 4.0], np.pi / 2, 0.0) for x in np.arange(5) * 1.0]
+    streams = [("d0", k) for k in range(5)] + [("d1", k) for k in range(5)]
+    pairs = set(pose_guided_pairs(a + b, [K] * 10, 5.0, streams=streams, max_neighbors=3))
+    assert any(i < 5 <= j for i, j in pairs)  # neighbouring sub-areas get linked
+    assert all((k, k + 1) in pairs for k in range(4))  # each drone's own stream is linked
+
+
+def test_fusion_keeps_only_points_confirmed_by_two_pairs():
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([rng.uniform(0, 1, 5000), np.zeros(5000), rng.uniform(0, 1, 5000)])
+    noise = rng.uniform(-1, 2, (300, 3))
+    col = np.full((5000, 3), 100, np.uint8)
+    chunks = [(wall + rng.normal(0, 0.002, wall.shape), col, np.array([0.5, -3, 0.5])),
+              (wall + rng.normal(0, 0.002, wall.shape), col, np.array([0.6, -3, 0.5])),
+              (noise, np.full((300, 3), 7, np.uint8), np.array([0.5, -3, 0.5]))]
+    pts, cols, vdir = fuse_points(chunks, voxel_m=0.05, min_views=2)
+    assert len(pts) > 300
+    assert np.abs(pts[:, 1]).max() < 0.03  # the unconfirmed noise is gone
+    assert np.all(cols == 100)
+    normals = estimate_normals(pts, vdir)
+    assert np.median(normals[:, 1]) < -0.99  # wall normal points towards the cameras (-y)
+
+
+def _chain(tmp_path, calls, fail=None):
+    src = tmp_path / "src.txt"
+    if not src.exists():
+        src.write_text("x")
+
+    def make(name, out):
+        def run():
+            calls.append(name)
+            if fail == name:
+                raise ReconstructionError("no luck")
+            out.write_text(name)
+            return {"ok": name}
+        return run
+
+    a, b = tmp_path / "a.out", tmp_path / "b.out"
+    stages = [Stage("a", make("a", a), lambda: [src], [a]),
+              Stage("b", make("b", b), lambda: [tmp_path / "state" / "a.json"], [b])]
+    return StageChain(stages, tmp_path / "state"), src
+
+
+def test_stage_chain_skips_reruns_and_names_the_failed_stage(tmp_path):
+    calls: list[str] = []
+    chain, src = _chain(tmp_path, calls)
+    chain.run()
+    chain.run()
+    assert calls == ["a", "b"]  # second run skipped both
+    chain.run(rerun_from="b")
+    assert calls == ["a", "b", "b"]
+    import os
+    import time
+
+    later = time.time() + 5
+    os.utime(src, (later, later))  # input changed: everything is stale
+    chain.run()
+    assert calls[-2:] == ["a", "b"]
+    calls.clear()
+    chain2, _ = _chain(tmp_path, calls, fail="b")
+    with pytest.raises(ReconstructionError, match="stage 'b' failed: no luck"):
+        chain2.run(rerun_from="b")
+    assert (tmp_path / "state" / "a.json").exists() and (tmp_path / "a.out").read_text() == "a"
+    assert not (tmp_path / "state" / "b.json").exists()
+    with pytest.raises(ReconstructionError, match="no such stage"):
+        chain.run(rerun_from="nope")
+
+
+def test_manifest_roundtrip_is_relative(tmp_path):
+    from swarmscan.recon.inputs import ImageRecord, ImageSet
+    from swarmscan.recon.pipeline import load_manifest, save_manifest
+
+    root = tmp_path / "run" / "images"
+    rec = ImageRecord("d0/000001.jpg", root / "d0/000001.jpg", "drone:d0", K, True,
+                      Pose.from_yaw_pitch([1, 2, 3], 0.5, -0.2), 0.03, "d0", 1, 0.2)
+    save_manifest(tmp_path / "run" / "sparse" / "images.json", ImageSet(root, (rec,), "run"))
+    d = json.loads((tmp_path / "run" / "sparse" / "images.json").read_text())
+    assert d["image_root"] == "../images"
+    back = load_manifest(tmp_path / "run" / "sparse" / "images.json")
+    r = back.records[0]
+    assert r.path == (root / "d0/000001.jpg").resolve() and np.allclose(r.T_world_cam_prior.t, [1, 2, 3])
+    assert back.has_poses
+
+
+def test_missing_source_is_input_error(tmp_path):
+    from swarmscan.recon.pipeline import reconstruct
+
+    with pytest.raises(InputDataError, match="does not exist"):
+        reconstruct(tmp_path / "nothing")
