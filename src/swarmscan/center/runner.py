@@ -1,0 +1,365 @@
+"""Mission execution: one control center flying every drone of a mission at once.
+
+Per drone, one asyncio task closes the loop on the *estimated* pose (paper section 3): each camera
+frame goes through the drone's localizer (visual odometry + Kalman filter), its new landmarks into the
+shared online map, the wall distance and the building edges are estimated from the map, the safety
+monitor judges the next step, and the waypoint follower answers with a velocity set-point. Frames taken
+at the plan's capture points are stored with their estimated pose.
+
+The runner only sees :class:`swarmscan.drones.interface.Drone` objects and the messages they send; it
+never imports the simulator, so no ground truth can reach it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from swarmscan.center.bounds_update import path_length_m, trim_path
+from swarmscan.center.controller import FollowerConfig, WaypointFollower
+from swarmscan.center.events import EventLog
+from swarmscan.center.safety import SafetyConfig, SafetyMonitor
+from swarmscan.center.store import FrameStore
+from swarmscan.drones.interface import Drone
+from swarmscan.drones.messages import CameraFrame, Telemetry
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose
+
+log = logging.getLogger(__name__)
+
+
+class Localizer(Protocol):
+    """What the runner needs from a drone's localizer (implemented by swarmscan.perception)."""
+
+    def update(self, frame: CameraFrame, telemetry: list[Telemetry]): ...
+
+
+@dataclass(frozen=True)
+class CenterConfig:
+    """Configuration of the control center."""
+
+    follower: FollowerConfig = field(default_factory=FollowerConfig)
+    """Waypoint following (speed is overridden by the mission's speed)."""
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    """Separation, geofence and battery limits."""
+    keep_distance: bool = True
+    """Keep the distance D to the wall from the online map (uneven walls)."""
+    detect_edges: bool = True
+    """Shorten the trajectory when the building's corner or roof line is seen inside the rough bounds."""
+    edge_confirmations: int = 5
+    """Number of consistent edge detections before the trajectory is trimmed."""
+    edge_margin_m: float = 0.5
+    """Rough bounds must exceed the detected edge by more than this before anything is trimmed, metres."""
+    store_every_n_frames: int = 0
+    """Besides capture points, also store every n-th frame (0: capture points only)."""
+    max_mission_s: float = 3600.0
+    """Abort (land everything) after this much mission time, seconds."""
+    jpeg_quality: int = 92
+    """Quality of stored JPEG images."""
+
+
+@dataclass
+class DroneLog:
+    """What one drone did, as the center saw it."""
+
+    drone_id: str
+    t_s: list[float] = field(default_factory=list)
+    T_world_cam_est: list[Pose] = field(default_factory=list)
+    frames_seen: int = 0
+    frames_stored: int = 0
+    captures_planned: int = 0
+    captures_taken: int = 0
+    planned_length_m: float = 0.0
+    flown_length_est_m: float = 0.0
+    finished: bool = False
+    returned_early: str = ""
+    vo_time_s: float = 0.0
+
+    @property
+    def positions_est(self) -> np.ndarray:
+        return np.array([T.t for T in self.T_world_cam_est]).reshape(-1, 3)
+
+
+@dataclass
+class MissionResult:
+    drones: dict[str, DroneLog]
+    events: EventLog
+    wall_time_s: float
+    mission_time_s: float
+
+
+class DronePilot:
+    """The center's closed loop for one drone."""
+
+    def __init__(self, runner: MissionRunner, drone: Drone, plan, localizer: Localizer, intrinsics: CameraIntrinsics):
+        self.runner = runner
+        self.drone = drone
+        self.plan = plan
+        self.localizer = localizer
+        self.intrinsics = intrinsics
+        wps = plan.waypoints
+        self.positions = np.array([w.position for w in wps], float)
+        self.yaw = np.radians([w.yaw_deg for w in wps])
+        self.pitch = np.radians([w.pitch_deg for w in wps])
+        self.segments = [w.segment for w in wps]
+        self.capture = np.array([bool(w.capture) for w in wps])
+        cfg = runner.config
+        self.follower = WaypointFollower(self.positions, self.yaw, self.pitch, self.segments, self.capture,
+                                         FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}))
+        self.log = DroneLog(plan.id, captures_planned=int(self.capture.sum()),
+                            planned_length_m=path_length_m(self.positions))
+        self.battery_frac: float | None = None
+        self.pending_captures = 0
+        self.corner_votes: list[float] = []
+        self.roof_votes: list[float] = []
+        self.trimmed_x = False
+        self.trimmed_roof = False
+        self.returning = False
+        self.latest = None
+
+    @property
+    def drone_id(self) -> str:
+        return self.plan.id
+
+    async def fly(self) -> DroneLog:
+        ev = self.runner.events
+        await self.drone.connect()
+        await self.drone.set_gimbal_pitch(float(self.pitch[0]))
+        await self.drone.takeoff()
+        ev.emit(0.0, self.drone_id, "takeoff", "took off")
+        try:
+            while True:
+                frame = await self.drone.next_frame()
+                if frame is None:
+                    break
+                telemetry = self.drone.drain_telemetry()
+                if telemetry:
+                    self.battery_frac = telemetry[-1].battery_frac
+                t0 = time.perf_counter()
+                est = self.localizer.update(frame, telemetry)
+                self.log.vo_time_s += time.perf_counter() - t0
+                self.log.frames_seen += 1
+                T = est.T_world_cam
+                if self.log.T_world_cam_est:
+                    self.log.flown_length_est_m += float(np.linalg.norm(T.t - self.log.T_world_cam_est[-1].t))
+                self.log.t_s.append(frame.t_s)
+                self.log.T_world_cam_est.append(T)
+                self.runner.absorb_landmarks(self.drone_id, est)
+                self.latest = est
+                if frame.t_s > self.runner.config.max_mission_s:
+                    ev.emit(frame.t_s, self.drone_id, "timeout", "mission time limit reached; landing")
+                    break
+                if await self._step(frame, T):
+                    break
+        finally:
+            self.runner.safety.retire(self.drone_id)
+            await self.drone.land()
+            await self.drone.close()
+        self.log.finished = self.follower.done
+        ev.emit(self.log.t_s[-1] if self.log.t_s else 0.0, self.drone_id, "landed",
+                f"landed; {self.log.captures_taken}/{self.log.captures_planned} captures, "
+                f"{self.log.frames_stored} frames stored")
+        return self.log
+
+    async def _step(self, frame: CameraFrame, T: Pose) -> bool:
+        """One control step; returns True when the drone is done."""
+        cfg = self.runner.config
+        ev = self.runner.events
+        p = T.t
+        yaw, _pitch, _roll = T.yaw_pitch_roll()
+        body_yaw = self.follower.yaw_rad[min(self.follower.index, len(self.follower.yaw_rad) - 1)] \
+            if abs(np.cos(_pitch)) < 0.2 else yaw  # nadir view: heading is ill-defined, use the plan's
+        safety = self.runner.safety
+        safety.update_position(self.drone_id, p)
+        if cfg.keep_distance and self.follower.segment in ("front", "back"):
+            d = self.runner.wall_distance(T, self.intrinsics, self.latest)
+            if d is not None:
+                self.follower.observe_wall_distance(d, self.runner.distance_m)
+        if cfg.detect_edges:
+            self._edges(frame, T)
+        decision = safety.judge(self.drone_id, self.battery_frac, self.returning)
+        if decision.action == "return":
+            self.returning = True
+            self.log.returned_early = decision.reason
+            ev.emit(frame.t_s, self.drone_id, "battery_return", f"returning to start: {decision.reason}")
+            self.follower.jump_to_segment("return")
+        cmd, reached = self.follower.update(p, body_yaw)
+        for i in reached:
+            if self.follower.capture[i]:
+                self.pending_captures += 1
+        store = self.pending_captures > 0 or (cfg.store_every_n_frames and frame.seq % cfg.store_every_n_frames == 0)
+        if store:
+            seg = self.follower.segments[min(max(self.follower.index - 1, 0), len(self.follower.segments) - 1)]
+            self.runner.store_frame(frame, T, seg)
+            self.log.frames_stored += 1
+            if self.pending_captures:
+                self.log.captures_taken += self.pending_captures
+                self.pending_captures = 0
+        if cmd.done:
+            await self.drone.send_velocity_flu(np.zeros(3), 0.0)
+            return True
+        if decision.action in ("hold", "geofence"):
+            ev.emit(frame.t_s, self.drone_id, f"safety_{decision.action}", f"holding: {decision.reason}")
+            await self.drone.send_velocity_flu(np.zeros(3), 0.0)
+            return False
+        await self.drone.set_gimbal_pitch(cmd.gimbal_pitch_rad)
+        await self.drone.send_velocity_flu(cmd.v_flu_mps, cmd.yaw_rate_radps)
+        return False
+
+    def _edges(self, frame: CameraFrame, T: Pose) -> None:
+        """Vote on the building's corner and roof line; trim the path once enough votes agree."""
+        if self.latest is None or not getattr(self.latest, "is_keyframe", False) \
+                or self.follower.segment not in ("front", "back") or self.follower.done:
+            return
+        cfg = self.runner.config
+        rough: Box3 = self.runner.rough_bounds
+        sub = self.plan.subarea
+        heading = self.follower.target() - T.t
+        borders = self.runner.detect_edges(self.latest, T, self.intrinsics, heading)
+        if borders is None:
+            return
+        x_border, roof_z = borders
+        if x_border is not None and not self.trimmed_x:
+            # only a drone whose sub-area reaches an end of the rough bounds can see the building end early
+            if heading[0] > 0 and sub.max[0] >= rough.max[0] - 1e-6 and x_border < rough.max[0] - cfg.edge_margin_m:
+                self.corner_votes.append(("max", x_border))
+            elif heading[0] < 0 and sub.min[0] <= rough.min[0] + 1e-6 \
+                    and x_border > rough.min[0] + cfg.edge_margin_m:
+                self.corner_votes.append(("min", x_border))
+        if roof_z is not None and not self.trimmed_roof and roof_z < rough.max[2] - cfg.edge_margin_m:
+            self.roof_votes.append(roof_z)
+        n = cfg.edge_confirmations
+        for side in ("max", "min"):
+            votes = [x for s_, x in self.corner_votes if s_ == side]
+            if len(votes) >= n and not self.trimmed_x:
+                x = float(np.median(votes[-n:]))
+                rough_x = float(rough.max[0] if side == "max" else rough.min[0])
+                self._trim(**({"x_max": x} if side == "max" else {"x_min": x}))
+                self.trimmed_x = True
+                self.runner.events.emit(frame.t_s, self.drone_id, "corner_detected",
+                                        f"building corner at x={x:.2f} m (rough bound {rough_x:.2f} m): path trimmed",
+                                        x_m=x, rough_x_m=rough_x)
+        if len(self.roof_votes) >= n and not self.trimmed_roof:
+            z = float(np.median(self.roof_votes[-n:]))
+            self._trim(roof_z=z)
+            self.trimmed_roof = True
+            self.runner.events.emit(frame.t_s, self.drone_id, "roof_detected",
+                                    f"roof line at z={z:.2f} m (rough bound {rough.max[2]:.2f} m): path trimmed",
+                                    z_m=z, rough_z_m=float(rough.max[2]))
+
+    def _trim(self, x_min: float | None = None, x_max: float | None = None, roof_z: float | None = None) -> None:
+        f = self.follower
+        before = path_length_m(f.positions[f.index:])
+        tp = trim_path(f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture, start=f.index,
+                       x_min=x_min, x_max=x_max, roof_z=roof_z, row_step_m=self.runner.row_step_m,
+                       distance_m=self.runner.distance_m)
+        kept_before = f.index  # waypoints before the current index are untouched by trim_path
+        f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture = (tp.positions, tp.yaw_rad, tp.pitch_rad,
+                                                                      tp.segments, tp.capture)
+        f.index = min(kept_before, len(f.positions) - 1)
+        after = path_length_m(f.positions[f.index:])
+        self.log.captures_planned -= int(self.capture.sum() - f.capture.sum())
+        self.capture = f.capture
+        log.info("%s: remaining path %.1f m -> %.1f m", self.drone_id, before, after)
+
+
+class MissionRunner:
+    """Flies every drone of ``mission`` at once; see the module docstring."""
+
+    def __init__(self, mission, drones: dict[str, Drone], localizers: dict[str, Localizer],
+                 intrinsics: CameraIntrinsics, store: FrameStore | None, events: EventLog,
+                 config: CenterConfig | None = None, online_map=None,
+                 on_stored: Callable[[CameraFrame], None] | None = None):
+        self.mission = mission
+        self.config = config or CenterConfig()
+        self.events = events
+        self.store = store
+        self.online_map = online_map
+        self.on_stored = on_stored
+        self.intrinsics = intrinsics
+        params = mission.parameters
+        self.speed_mps = float(_param(params, "speed_mps", 1.0))
+        self.distance_m = float(_param(params, "D_m", 5.0))
+        self.row_step_m = float(_param(params, "H_m", 1.0))
+        self.rough_bounds: Box3 = mission.building
+        volumes = {p.id: _flight_volume(p.subarea, mission.building, self.distance_m) for p in mission.drones}
+        self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
+        self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
+
+    # --- shared perception helpers (the online map is one for all drones) ---
+    def absorb_landmarks(self, drone_id: str, estimate) -> None:
+        """Add the landmarks a localizer triangulated in this frame to the shared online map."""
+        xyz = getattr(estimate, "new_points_world", None)
+        if self.online_map is None or xyz is None or not len(xyz):
+            return
+        self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
+
+    def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None) -> float | None:
+        """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map."""
+        from swarmscan.perception.wall_distance import estimate_wall_distance
+
+        pts = getattr(estimate, "visible_points_world", None)
+        if (pts is None or len(pts) < 10) and self.online_map is not None:
+            c = T_world_cam.t
+            r = 3.0 * self.distance_m
+            pts = self.online_map.points_in_box(c - r, c + r)
+        if pts is None or not len(pts):
+            return None
+        wd = estimate_wall_distance(pts, T_world_cam, intrinsics)
+        return wd.distance_m if wd.ok else None
+
+    def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
+        """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""
+        from swarmscan.perception.edges import detect_roof_line, detect_vertical_border
+
+        px = getattr(estimate, "track_px", None)
+        inv = getattr(estimate, "track_inv_depth", None)
+        if px is None or inv is None or len(px) == 0:
+            return None
+        wall_d = self.wall_distance(T_world_cam, intrinsics, estimate) or self.distance_m
+        x_border = None
+        if abs(heading_world[0]) > 0.05:
+            right_x = T_world_cam.R[0, 0]  # world x of the image's right direction
+            side = "right" if heading_world[0] * right_x > 0 else "left"
+            b = detect_vertical_border(px, inv, T_world_cam, intrinsics, wall_d, side=side)
+            if b.found and b.confidence >= 0.5:
+                x_border = b.coordinate_m
+        roof = detect_roof_line(px, inv, T_world_cam, intrinsics, wall_d)
+        roof_z = roof.coordinate_m if roof.found and roof.confidence >= 0.5 else None
+        return x_border, roof_z
+
+    def store_frame(self, frame: CameraFrame, T_world_cam: Pose, segment: str) -> None:
+        if self.store is None:
+            return
+        self.store.add(frame.drone_id, frame.seq, frame.t_s, frame.image_rgb, T_world_cam, frame.intrinsics,
+                       segment=segment, jpeg_quality=self.config.jpeg_quality)
+        if self.on_stored:
+            self.on_stored(frame)
+
+    async def run(self) -> MissionResult:
+        t0 = time.perf_counter()
+        self.events.emit(0.0, "", "mission_start", f"flying {len(self.pilots)} drones")
+        logs = await asyncio.gather(*(p.fly() for p in self.pilots))
+        wall = time.perf_counter() - t0
+        mission_t = max((lg.t_s[-1] for lg in logs if lg.t_s), default=0.0)
+        self.events.emit(mission_t, "", "mission_end", f"all drones landed after {mission_t:.1f} s "
+                         f"(wall {wall:.1f} s, real-time factor {mission_t / max(wall, 1e-9):.2f})")
+        return MissionResult({lg.drone_id: lg for lg in logs}, self.events, wall, mission_t)
+
+
+def _param(params, name: str, default):
+    if isinstance(params, dict):
+        return params.get(name, default)
+    return getattr(params, name, default)
+
+
+def _flight_volume(subarea: Box3, building: Box3, distance_m: float) -> Box3:
+    """Where a drone may be: its sub-area's x-range, around the building at up to ~2 D, up to the roof + 2 D."""
+    reach = 2.0 * distance_m + 2.0
+    return Box3(np.array([subarea.min[0] - 0.5, building.min[1] - reach, 0.0]),
+                np.array([subarea.max[0] + 0.5, building.max[1] + reach, building.max[2] + reach]))

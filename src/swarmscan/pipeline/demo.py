@@ -1,0 +1,41 @@
+"""The main job end to end: plan and fly a scenario, reconstruct the building, evaluate, write the report."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from swarmscan.pipeline.simulate import SimulationOptions, run_simulation, table1
+
+log = logging.getLogger(__name__)
+
+
+def run_demo(scenario, out_dir: Path, options: SimulationOptions | None = None, dense: bool = True) -> str:
+    """Run every stage into ``out_dir``; returns a short human-readable summary."""
+    from dataclasses import replace
+
+    from swarmscan.evaluation.evaluate import evaluate_run
+    from swarmscan.evaluation.report import write_report
+    from swarmscan.recon.config import ReconConfig
+    from swarmscan.recon.pipeline import reconstruct
+
+    out_dir = Path(out_dir)
+    log.info("stage 1/4: plan and fly scenario '%s'", scenario.name)
+    flight = run_simulation(scenario, out_dir, options)
+    log.info("stage 2/4: offline photogrammetry")
+    cfg = ReconConfig()
+    if not dense:
+        cfg = replace(cfg, dense=replace(cfg.dense, enabled=False))
+    recon = reconstruct(out_dir, cfg=cfg)
+    log.info("stage 3/4: evaluation against ground truth")
+    result = evaluate_run(out_dir)
+    log.info("stage 4/4: report")
+    report = write_report(out_dir)
+    lines = [f"Scenario '{scenario.name}' -> {out_dir}", "", table1(flight), ""]
+    rec = result.get("reconstruction", result) if isinstance(result, dict) else {}
+    for key in ("registered_fraction", "accuracy_median_m", "completeness_5cm", "fscore_5cm"):
+        if key in rec:
+            lines.append(f"{key}: {rec[key]}")
+    lines.append(f"reconstruction: {recon.get('status', 'done') if isinstance(recon, dict) else 'done'}")
+    lines.append(f"report: {report}")
+    return "\n".join(lines)

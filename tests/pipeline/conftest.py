@@ -1,0 +1,25 @@
+import pytest
+
+from swarmscan.sim.scenario import Scenario
+
+
+def tiny_scenario(**mission) -> Scenario:
+    """The `small` preset shrunk so that a whole mission simulates in well under a minute of CPU."""
+    d = {
+        "extends": "small",
+        "name": "tiny",
+        "world": {"size_m": [7.0, 4.0, 3.5], "ground_floor_height_m": 0.0, "balcony_every": 2},
+        "mission": {"n_drones": 2, "distance_m": 3.0, "gap_m": 1.0, "speed_mps": 1.5,
+                    "rough_bounds_margin_m": 0.5, "min_separation_m": 1.5, **mission},
+    }
+    return Scenario.from_dict(d)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """One simulated tiny mission, shared by the tests that only read its run folder."""
+    from swarmscan.pipeline.simulate import run_simulation
+
+    out = tmp_path_factory.mktemp("tiny_run")
+    flight = run_simulation(tiny_scenario(), out)
+    return out, flight
