@@ -94,3 +94,18 @@ def test_uvs_cover_unique_textures_and_normals_point_out():
         assert np.dot(np.cross(b - a, c - a), n) > 0
         if p.name.startswith("building/") and not p.name.endswith("+z"):
             assert np.dot(p.vertices.mean(axis=0) - centre, n) > 0
+
+
+def test_l_shape_joins_without_gaps():
+    import trimesh
+
+    # Same height: the parapet runs round the L, no hole where the wing meets the main box's corner.
+    w = build_world(WorldConfig(size_m=(20, 10, 9), wing_size_m=(7, 9, 9), neighbours=False))
+    pt, ph = w.config.parapet_thickness_m, w.config.parapet_height_m
+    corner = np.array([20 - pt / 2, 10 - pt / 2, 9 + ph / 2])
+    boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in w.parts if "parapet" in p.name]
+    assert any(np.all(corner > lo) and np.all(corner < hi) for lo, hi in boxes)
+    # A taller wing shows its front wall above the main roof.
+    tall = build_world(WorldConfig(size_m=(20, 10, 9), wing_size_m=(7, 9, 12), neighbours=False))
+    _, dist, _ = trimesh.proximity.closest_point(tall.true_mesh(), np.array([[16.5, 10.0, 11.0]]))
+    assert dist[0] < 1e-6

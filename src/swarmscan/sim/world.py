@@ -375,7 +375,9 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
         wx, wy, wz = cfg.wing_size_m
         wmin = o + (X - wx, Y, 0.0)
         wing_box = (wmin, wmin + (wx, wy, wz))
-        add_block("wing", wing_box[0], wing_box[1], seed0 + 100, skip=("-z", "-y"), door_face="+y")
+        # The wing's front wall is hidden inside the main box unless the wing is taller.
+        wing_skip = ("-z",) if wz > Z + 1e-6 else ("-z", "-y")
+        add_block("wing", wing_box[0], wing_box[1], seed0 + 100, skip=wing_skip, door_face="+y")
 
     brick_tile = b.tile("brick_tile", seed0 + 201, palette=palette, tone=0.9)
     concrete = b.tile("concrete_tile", seed0 + 202)
@@ -442,8 +444,12 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
             parapet("parapet", o + (0, 0, Z), main_max, open_back_from_x=open_x)
             wx0, wy0 = wmin[0], wmin[1]
             wx1, wy1, wz = wmax
-            segs = [((wx0, wy0 - (pt if open_x is not None else 0)), (wx0 + pt, wy1)), ((wx1 - pt, wy0), (wx1, wy1)),
+            joined = open_x is not None  # same height: one roof, the parapet runs round the L
+            y_start = wy0 - pt if joined else wy0
+            segs = [((wx0, y_start), (wx0 + pt, wy1)), ((wx1 - pt, y_start), (wx1, wy1)),
                     ((wx0 + pt, wy1 - pt), (wx1 - pt, wy1))]
+            if wz > Z + 1e-6:
+                segs.append(((wx0 + pt, wy0), (wx1 - pt, wy0 + pt)))
             for i, ((ax, ay), (bx_, by)) in enumerate(segs):
                 b.box(f"wing_parapet_{i}", (ax, ay, wz), (bx_, by, wz + ph), lambda f, s: brick_tile, True)
 
