@@ -103,7 +103,11 @@ def test_l_shape_joins_without_gaps():
     w = build_world(WorldConfig(size_m=(20, 10, 9), wing_size_m=(7, 9, 9), neighbours=False))
     pt, ph = w.config.parapet_thickness_m, w.config.parapet_height_m
     corner = np.array([20 - pt / 2, 10 - pt / 2, 9 + ph / 2])
-    boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in w.parts if "parapet" in p.name]
+    solids: dict[str, list] = {}
+    for p in w.parts:
+        if "parapet" in p.name:
+            solids.setdefault(p.name.rsplit("/", 1)[0], []).append(p.vertices)
+    boxes = [(np.concatenate(v).min(axis=0), np.concatenate(v).max(axis=0)) for v in solids.values()]
     assert any(np.all(corner > lo) and np.all(corner < hi) for lo, hi in boxes)
     # A taller wing shows its front wall above the main roof.
     tall = build_world(WorldConfig(size_m=(20, 10, 9), wing_size_m=(7, 9, 12), neighbours=False))
