@@ -64,16 +64,15 @@ def _analytic_facade_depth(T: Pose, K: CameraIntrinsics):
     return np.where(inside & ~marker, s, np.nan)
 
 
-@pytest.mark.parametrize("backend", ["gl", "raycast"])
-@pytest.mark.parametrize("K", [
-    CameraIntrinsics(640, 480, 330.0, 335.0, 300.3, 250.7),
-    CameraIntrinsics.from_fov(640, 480, np.radians(90)).scaled(2.0),
-], ids=["640-offcentre", "1280"])
+_K_OFFCENTRE = CameraIntrinsics(640, 480, 330.0, 335.0, 300.3, 250.7)
+_K_1280 = CameraIntrinsics.from_fov(640, 480, np.radians(90)).scaled(2.0)
+
+
+@pytest.mark.parametrize("backend,K", [("gl", _K_OFFCENTRE), ("gl", _K_1280), ("raycast", _K_OFFCENTRE)],
+                         ids=["gl-640-offcentre", "gl-1280", "raycast-640-offcentre"])
 def test_projection_is_exact_to_a_tenth_of_a_pixel(renderers, backend, K):
     """On an oblique wall depth changes fast across the image; a projection error of e pixels would show as
     a depth error of e x |grad z|. Measuring that bound proves known 3D points land within 0.1 px."""
-    if backend == "raycast" and K.width > 640:
-        pytest.skip("the oracle at 640x480 is enough")
     T = Pose.from_yaw_pitch(np.array([-1.0, -4.0, 2.5]), np.radians(55), np.radians(-8))
     z_true = _analytic_facade_depth(T, K)
     res = renderers[backend].render(T, K)
