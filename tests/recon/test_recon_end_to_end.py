@@ -101,3 +101,20 @@ def test_plain_folder_without_poses_registers_most_images(photo_folder):
     assert s["stages"]["import"]["summary"]["has_poses"] is False
     assert s["stages"]["matching"]["summary"]["matcher"] == "exhaustive"
     assert s["registered"] >= 0.8 * 14
+
+
+def test_evaluate_and_report_commands(recon_run, capsys):
+    from swarmscan.cli.main import main
+
+    root = str(recon_run["root"])
+    assert main(["evaluate", root]) == 0
+    out = capsys.readouterr().out
+    assert "registered images" in out and "Facade coverage" in out
+    rec = json.loads((recon_run["root"] / "metrics.json").read_text())["reconstruction"]
+    assert rec["registered_fraction"] >= 0.95
+    assert rec["coverage"]["front (-y)"]["seen_3"] > 0.9 and rec["coverage"]["back (+y)"]["seen_1"] == 0.0
+    assert main(["report", root]) == 0
+    page = (recon_run["root"] / "report.html").read_text()
+    assert page.count("data:image/png;base64,") >= 2
+    for heading in ("Key figures", "Facade coverage", "Model preview", "Metrics: reconstruction"):
+        assert heading in page

@@ -124,14 +124,11 @@ def plot_coverage(cov: list[FacadeCoverage], path: Path, title: str = "Facade co
     vmax = max(1, max(int(c.counts.max()) for c in cov))
     fig, axes = plt.subplots(1, len(cov), figsize=(3.6 * len(cov), 3.4), constrained_layout=True)
     axes = np.atleast_1d(axes)
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_under("#dddddd")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="#bbbbbb")
     im = None
     for ax, c in zip(axes, cov, strict=True):
         data = np.where(c.counts < 0, np.nan, c.counts.astype(float))
-        cm = cmap.copy()
-        cm.set_bad("#bbbbbb")
-        im = ax.imshow(data, extent=c.extent_m, origin="upper", cmap=cm, vmin=0, vmax=vmax, interpolation="nearest")
+        im = ax.imshow(data, extent=c.extent_m, origin="upper", cmap=cmap, vmin=0, vmax=vmax, interpolation="nearest")
         ax.set_title(f"{c.name}\n{c.fraction_seen(1):.0%} seen, {c.fraction_seen(3):.0%} by 3+")
         ax.set_xlabel("m")
     if im is not None:
