@@ -90,6 +90,8 @@ class LocalizerConfig:
     reference is re-based to the current estimate."""
     use_height: bool = True
     """Fuse the barometric / time-of-flight height."""
+    height_init_s: float = 1.0
+    """The barometer's offset is averaged over this long at the start before its height is fused, seconds."""
     height_offset_tau_s: float = 30.0
     """Time constant with which the barometer's slowly drifting offset is re-estimated against the map, s."""
     flow_scale_window_s: float = 2.0
@@ -176,6 +178,7 @@ class DroneLocalizer:
         self._yaw_bias: float | None = None  # IMU yaw minus camera yaw, set from the first telemetry
         self._height_offset_m: float | None = None  # world z minus reported height
         self._height_rejects = 0
+        self._height_init: list[tuple[float, float]] = []
         self.flow_scale = 1.0
         """Estimated ratio reported / true optical-flow speed (horizontal), learnt against the map."""
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
@@ -194,6 +197,7 @@ class DroneLocalizer:
         self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
         self._gimbal_pitch = T_world_cam_start.yaw_pitch_roll()[1]
         self.n_frames = 0
+        self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- telemetry -> filter
     def _yaw_est(self, att: np.ndarray) -> float:
@@ -232,7 +236,12 @@ class DroneLocalizer:
                 self._last_height_m = float(tm.height_m)
                 heights.append(float(tm.height_m))
                 if self._height_offset_m is None:
-                    self._height_offset_m = float(self.kf.x[2] - tm.height_m)
+                    # the barometer's offset: averaged over the first second against the filter, which starts
+                    # exactly at the planned start and has only integrated the velocity so far
+                    self._height_init.append((tm.t_s, float(self.kf.x[2] - tm.height_m)))
+                    if tm.t_s - self._height_init[0][0] < self.config.height_init_s:
+                        continue
+                    self._height_offset_m = float(np.mean([o for _, o in self._height_init]))
                 if self.kf.update_height(tm.height_m + self._height_offset_m):
                     self._height_rejects = 0
                 else:
@@ -241,7 +250,7 @@ class DroneLocalizer:
                         logger.info("height reference re-based (terrain under the drone changed?)")
                         self._height_offset_m = float(self.kf.x[2] - tm.height_m)
                         self._height_rejects = 0
-        self._frame_height_m = float(np.mean(heights)) if heights else None
+        self._frame_height_m = heights[-1] if heights else None  # the latest: a mean would lag on climbs
         if yaws:  # circular mean of this frame's IMU yaw samples
             self._frame_yaw_imu = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))
 
@@ -437,6 +446,18 @@ class DroneLocalizer:
             found_px.append((u - r + x0 + dx, v - r + y0 + dy))
         return np.asarray(found_ids, np.int64), np.asarray(found_px, float).reshape(-1, 2)
 
+    def _undistort(self, image: np.ndarray) -> np.ndarray:
+        """The image as the ideal pinhole camera with the same K would see it (identity without distortion)."""
+        if not self.intrinsics.has_distortion:
+            return image
+        if self._undistort_maps is None:
+            K = self.intrinsics.K
+            size = (self.intrinsics.width, self.intrinsics.height)
+            self._undistort_maps = cv2.initUndistortRectifyMap(K, self.intrinsics.dist_coeffs, None, K, size,
+                                                               cv2.CV_16SC2)
+        m1, m2 = self._undistort_maps
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
+
     # ----------------------------------------------------------------- main entry
     def update(self, frame: CameraFrame, telemetry: list[Telemetry]) -> PoseEstimate:
         """Fuse the telemetry received since the last frame, then the frame; returns the pose at ``frame.t_s``."""
@@ -452,7 +473,8 @@ class DroneLocalizer:
         if frame.t_s > self._t_s:
             self.kf.predict(frame.t_s - self._t_s)
             self._t_s = frame.t_s
-        gray = to_gray(frame.image_rgb)
+        image_rgb = self._undistort(frame.image_rgb)
+        gray = to_gray(image_rgb)
         R_pred = self._predicted_rotation(frame)
         first = self.vo.prev_gray is None
         step = self.vo.process(gray)
@@ -546,7 +568,7 @@ class DroneLocalizer:
                         patches, pok = extract_patches(gray, tracks.px[gi], c.patch_half_px)
                         gi, Xg, patches = gi[pok], X[good][pok], patches[pok]
                         px_i = np.round(tracks.px[gi]).astype(int)
-                        rgb = frame.image_rgb[px_i[:, 1], px_i[:, 0]] if frame.image_rgb.ndim == 3 else \
+                        rgb = image_rgb[px_i[:, 1], px_i[:, 0]] if image_rgb.ndim == 3 else \
                             np.repeat(gray[px_i[:, 1], px_i[:, 0], None], 3, axis=1)
                         ids = self.landmarks.add(Xg, rgb, patches, T_tri.t, frame.t_s)
                         tracks.landmark[gi] = ids
