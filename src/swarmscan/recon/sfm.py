@@ -186,7 +186,8 @@ def match_features(images: ImageSet, db_path: Path, pairs_path: Path, cfg: Recon
         pycolmap.match_exhaustive(db_path, matching_options=mopts, device=pycolmap.Device.cpu)
         tried = n * (n - 1) // 2
     with pycolmap.Database.open(db_path) as db:
-        verified = int(db.num_verified_image_pairs())
+        _, geoms = db.read_two_view_geometries()
+        verified = sum(1 for g in geoms if len(g.inlier_matches) >= 15)
         matched = int(db.num_matched_image_pairs())
     if tried < 0:
         tried = matched
