@@ -28,12 +28,14 @@ logger = logging.getLogger(__name__)
 class EdgeConfig:
     """Thresholds of the border detector."""
 
-    wall_depth_range: tuple[float, float] = (0.5, 1.8)
-    """Tracks with depth in this range times the wall distance are wall (balconies stand out ~1 m)."""
-    background_ratio: float = 2.5
-    """Tracks deeper than this times the wall distance (or at infinity) are background."""
+    wall_depth_range: tuple[float, float] = (0.5, 1.25)
+    """Tracks with depth in this range times the wall's depth are wall (balconies stand out, closer)."""
+    background_ratio: float = 1.5
+    """Tracks deeper than this times the wall's depth (or at infinity) are background: nothing there occludes
+    them, so the facade does not continue in front of them (far ground past a corner counts too)."""
     ground_z_max_m: float = 0.3
-    """Tracks whose world height is below this are ground near the building and ignored, metres."""
+    """Tracks lower than this (world z) and nearer than the background are ground in front of the building,
+    ignored, metres."""
     min_wall_points: int = 20
     """Fewer wall tracks than this: no decision."""
     max_gap_px: float = 40.0
@@ -46,6 +48,11 @@ class EdgeConfig:
     empty_density_ratio: float = 0.15
     """Without background tracks, the band beyond the wall counts as empty (sky) if it has fewer FAST corners
     per pixel than this fraction of the wall's band (needs the image), with lower confidence."""
+    min_empty_fraction: float = 0.12
+    """The empty band must be at least this fraction of the image wide (high) to be judged."""
+    continue_density_ratio: float = 0.6
+    """... and at least half of the sub-bands beyond must be less than this fraction as textured as the wall
+    (beyond a facade that is merely not tracked yet, every sub-band is as textured as the wall)."""
     texture_end_ratio: float = 0.3
     """Beyond the last wall track, the facade's rim ends where the image's gradient energy falls below this
     fraction of the wall's (used when nothing is tracked beyond, e.g. sky above the roof)."""
@@ -104,10 +111,15 @@ def classify_tracks(px: np.ndarray, inv_depth: np.ndarray, T_world_cam: Pose, in
     finite = np.isfinite(depth)
     pts = np.full((len(px), 3), np.inf)
     pts[finite] = T_world_cam.apply(rays[finite] * depth[finite, None])
-    ground = finite & (pts[:, 2] < c.ground_z_max_m)
+    # the wall's own depth: the median of the tracks around the given distance (which may be a balcony's)
+    around = (finite & (depth > 0.6 * wall_distance_m) & (depth < 1.6 * wall_distance_m)
+              & (pts[:, 2] >= c.ground_z_max_m))
+    d_ref = float(np.median(depth[around])) if np.count_nonzero(around) >= 10 else wall_distance_m
+    d_ref = max(d_ref, wall_distance_m)
+    background = (~finite) | (depth >= c.background_ratio * d_ref)
+    ground = finite & (pts[:, 2] < c.ground_z_max_m) & ~background
     lo, hi = c.wall_depth_range
-    wall = finite & (depth >= lo * wall_distance_m) & (depth <= hi * wall_distance_m) & ~ground
-    background = ((~finite) | (depth >= c.background_ratio * wall_distance_m)) & ~ground
+    wall = finite & (depth >= lo * d_ref) & (depth <= hi * d_ref) & ~ground
     return wall, background, pts
 
 
@@ -144,8 +156,11 @@ def _texture_end(gray: np.ndarray, axis: int, towards_high: bool, edge_img: floa
     steps = range(e, len(profile)) if towards_high else range(e, -1, -1)
     for i in steps:
         if profile[i] < c.texture_end_ratio * ref:
+            rest = profile[i:] if towards_high else profile[:i + 1]
+            if np.mean(rest > c.texture_end_ratio * ref) > 0.1:  # texture resumes: not the facade's end
+                return float("nan")
             return float(i)
-    return edge_img
+    return float("nan")
 
 
 def _detect(px: np.ndarray, inv_depth: np.ndarray, T_world_cam: Pose, intrinsics: CameraIntrinsics,
@@ -186,25 +201,43 @@ def _detect(px: np.ndarray, inv_depth: np.ndarray, T_world_cam: Pose, intrinsics
         if first_bg - edge < 3 * c.max_gap_px:
             border_px = 0.5 * (edge + first_bg)  # the border lies between the last wall and the first background
         confidence = float(max(0.5, min(1.0, n_beyond / (3.0 * c.min_background))))
-    elif gray is not None and not np.isfinite(stop):
+    elif gray is not None and not np.isfinite(stop) and inside >= c.min_empty_fraction * size:
         # nothing tracked beyond: is it empty (sky) or just not triangulated yet? Compare corner densities.
         e_img = edge * sgn
         m = int(c.margin_px)
+        empty_rows = (int(o_lo), int(o_hi))
         if axis == 1:
             xs, ys_w = (int(o_lo), int(o_hi)), (int(e_img), int(e_img) + 4 * m)
             ys_b = (0, int(e_img) - m) if not towards_high else (int(e_img) + m, size)
             d_wall = _corner_density(gray, xs[0], xs[1], ys_w[0], ys_w[1])
             d_beyond = _corner_density(gray, xs[0], xs[1], ys_b[0], ys_b[1])
         else:
-            ys = (int(o_lo), int(o_hi))
+            # per horizontal sub-band: sky beyond a corner is empty, the ground below it is not, but beyond a
+            # facade that merely is not tracked yet every sub-band is as textured as the wall
             xs_w = (int(e_img) - 4 * m, int(e_img)) if towards_high else (int(e_img), int(e_img) + 4 * m)
             xs_b = (int(e_img) + m, size) if towards_high else (0, int(e_img) - m)
-            d_wall = _corner_density(gray, xs_w[0], xs_w[1], ys[0], ys[1])
-            d_beyond = _corner_density(gray, xs_b[0], xs_b[1], ys[0], ys[1])
+            edges_y = np.linspace(o_lo, o_hi, 5).astype(int)
+            ratios: list[tuple[float, tuple[int, int]]] = []
+            for y0, y1 in zip(edges_y[:-1], edges_y[1:], strict=True):
+                dw = _corner_density(gray, xs_w[0], xs_w[1], y0, y1)
+                db = _corner_density(gray, xs_b[0], xs_b[1], y0, y1)
+                if np.isfinite(dw) and np.isfinite(db) and dw > 0:
+                    ratios.append((db / dw, (int(y0), int(y1))))
+            r = np.array([q for q, _ in ratios])
+            # sky lies above the ground: the empty sub-band beyond a corner is the top one
+            plausible = (r.size >= 2 and np.count_nonzero(r < c.continue_density_ratio) >= r.size / 2
+                         and int(np.argmin(r)) == 0)
+            d_wall, d_beyond = 1.0, (float(r.min()) if plausible else np.inf)
+            if plausible:
+                empty_rows = ratios[0][1]
         if not (np.isfinite(d_wall) and np.isfinite(d_beyond)) or d_beyond > c.empty_density_ratio * d_wall:
             return _not_found(kind, n_wall)
         confidence = 0.4
-        border_px = _texture_end(gray, axis, towards_high, edge * sgn, (int(o_lo), int(o_hi)), c) * sgn
+        band = (int(o_lo), int(o_hi)) if axis == 1 else empty_rows
+        end_img = _texture_end(gray, axis, towards_high, edge * sgn, band, c)
+        if not np.isfinite(end_img):
+            return _not_found(kind, n_wall)
+        border_px = end_img * sgn
     else:
         return _not_found(kind, n_wall)
     near = wall & (np.abs(coord - edge) <= c.edge_band_px)
