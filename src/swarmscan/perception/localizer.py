@@ -522,18 +522,27 @@ class DroneLocalizer:
             if n_refound >= c.anchor_min_points:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
                 if ok:
-                    R_wc = self._fused_rotation(R_wc, R_pred, dt_frame)
-                    c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl], c_w)
+                    T_young = T_vis if T_vis is not None else T  # this keyframe's pose in the younger map
+                    R_wc = self._fused_rotation(R_wc, R_pred, 0.0)
+                    c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl],
+                                                           c_w)
                     self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m)
                     T = Pose(self.R_world_cam, self.kf.position)
                     T_vis = Pose(R_wc, c_w)
                     found_ids, found_px = found_ids[inl], found_px[inl]
-                    # younger landmarks that disagree with the corrected pose were built on drift: unlink them
+                    # the younger map drifted by delta since it left the older one: move what is tracked of it
+                    # (and the previous keyframe, so the next triangulation's baseline stays consistent)
+                    delta = T_vis @ T_young.inverse()
                     lm_idx = np.flatnonzero(tracks.landmark >= 0)
                     if lm_idx.size:
-                        uv, z = self.intrinsics.project(T.inverse().apply(self.landmarks.xyz[tracks.landmark[lm_idx]]))
+                        ids = tracks.landmark[lm_idx]
+                        young = self.landmarks.created_s[ids] > frame.t_s - c.refind_min_age_s
+                        self.landmarks.xyz[ids[young]] = delta.apply(self.landmarks.xyz[ids[young]])
+                        uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
                         err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
-                        tracks.landmark[lm_idx[(err > c.pnp_reprojection_px) | (z <= 0)]] = -1
+                        tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
+                    if self._kf_pose is not None:
+                        self._kf_pose = delta @ self._kf_pose
                     status = "map"
                     n_inl = max(n_inl, int(np.count_nonzero(inl)))
                 else:
