@@ -15,7 +15,8 @@ def register(subparsers) -> None:
                     "mesh, trajectory errors per drone and facade coverage.")
     p.add_argument("run", help="run folder (simulated, with truth.sqlite and true_mesh.ply)")
     p.add_argument("--recon", help="folder the reconstruction was written to (default: the run folder)")
-    p.add_argument("--align", action="store_true", help="also measure the dense model after similarity alignment")
+    p.add_argument("--no-align", action="store_true",
+                   help="skip the second measurement of the dense model after similarity alignment to the truth")
     p.add_argument("--no-coverage", action="store_true", help="skip the facade coverage picture")
     p.set_defaults(func=run)
 
@@ -23,7 +24,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from swarmscan.evaluation.evaluate import evaluate_run, print_tables
 
-    result = evaluate_run(Path(args.run), Path(args.recon) if args.recon else None, align=args.align,
+    result = evaluate_run(Path(args.run), Path(args.recon) if args.recon else None, align=not args.no_align,
                           coverage=not args.no_coverage)
     print_tables(result)
     return 0

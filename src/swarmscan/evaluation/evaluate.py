@@ -15,7 +15,7 @@ from swarmscan.run_folder import RunFolder, merge_metrics
 log = logging.getLogger(__name__)
 
 
-def evaluate_run(run_root: Path, recon_root: Path | None = None, align: bool = False, coverage: bool = True) -> dict:
+def evaluate_run(run_root: Path, recon_root: Path | None = None, align: bool = True, coverage: bool = True) -> dict:
     """Evaluate a run folder; returns {"reconstruction": ..., "trajectory_errors": ...}."""
     from swarmscan.evaluation.recon_metrics import ReconEvalConfig, evaluate_reconstruction
     from swarmscan.evaluation.trajectory import run_trajectory_errors

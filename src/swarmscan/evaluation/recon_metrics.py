@@ -178,7 +178,7 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
     if not paths.model.exists() or not paths.manifest.exists():
         raise InputDataError(f"no reconstruction in {paths.out.root}: run 'swarmscan reconstruct {rf.root}' first")
     manifest = json.loads(paths.manifest.read_text())
-    sfm_poses = load_model_poses(paths.model)
+    sfm_poses = load_model_poses(paths.out.sparse)
     n_images = len(manifest["images"])
     result: dict = {"images": n_images, "registered": len(sfm_poses),
                     "registered_fraction": len(sfm_poses) / max(1, n_images)}

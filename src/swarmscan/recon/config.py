@@ -28,7 +28,7 @@ class MatchingConfig:
     max_view_angle_deg: float = 60.0
     """Pose-guided: maximum angle between two optical axes for a pair."""
     scene_depth_m: float | None = None
-    """Distance from the cameras to the surface used for footprints; None: from the online map, else 10 m."""
+    """Camera-to-surface distance for footprints; None: rough building box of mission.json, online map, D, 10 m."""
     sequential_overlap: int = 10
     """Sequential: each image is matched with this many following images."""
     exhaustive_max_images: int = 40
@@ -53,6 +53,8 @@ class MappingConfig:
     """Prior position standard deviation when the store does not give one, metres."""
     refine_intrinsics: bool | None = None
     """Refine focal length/distortion in bundle adjustment; None: only when the camera is guessed."""
+    min_model_images: int = 5
+    """With priors, every model of at least this many images is kept (all are in the mission frame)."""
     min_registered_fraction: float = 0.3
     """Below this fraction of registered images the mapping stage fails (images do not overlap)."""
 

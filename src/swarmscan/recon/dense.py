@@ -242,35 +242,41 @@ def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16) -> 
     return normals
 
 
-def densify(views: list[View], cfg: DenseConfig, out_ply: Path, progress=None) -> dict:
-    """Dense, fused, coloured cloud with normals into ``out_ply``; returns a summary."""
+def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, progress=None) -> dict:
+    """Dense, fused, coloured cloud with normals into ``out_ply``; returns a summary.
+
+    ``view_groups``: the views of each SfM model; stereo pairs are formed within a model only.
+    """
     import cv2
 
     from swarmscan.recon.ply import write_points_ply
 
-    if len(views) < 2:
+    view_groups = [g for g in view_groups if len(g) >= 2]
+    if not view_groups:
         raise ReconstructionError("dense: fewer than 2 registered views with sparse points")
-    pairs = select_stereo_pairs(views, cfg)
-    if not pairs:
+    jobs = [(g, i, j) for g in view_groups for i, j in select_stereo_pairs(g, cfg)]
+    if not jobs:
         raise ReconstructionError("dense: no stereo pair has a usable baseline (all views too close or too far "
                                   "apart)")
     cv2.setNumThreads(1)
-    cache: dict[int, np.ndarray] = {}
+    cache: dict[tuple[int, int], np.ndarray] = {}
 
-    def rgb(k: int) -> np.ndarray:
-        if k not in cache:
+    def rgb(group: list[View], k: int) -> np.ndarray:
+        key = (id(group), k)
+        if key not in cache:
             if len(cache) > 32:
                 cache.pop(next(iter(cache)))
-            cache[k] = _load_rgb(views[k].path)
-        return cache[k]
+            cache[key] = _load_rgb(group[k].path)
+        return cache[key]
 
     chunks = []
-    for n_done, (i, j) in enumerate(pairs):
-        p, c = stereo_pair_points(views[i], views[j], cfg, rgb(i), rgb(j))
+    for n_done, (g, i, j) in enumerate(jobs):
+        p, c = stereo_pair_points(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
         if len(p):
-            chunks.append((p, c, views[i].T_world_cam.t))
+            chunks.append((p, c, g[i].T_world_cam.t))
         if progress is not None:
-            progress(n_done + 1, len(pairs))
+            progress(n_done + 1, len(jobs))
+    views = [v for g in view_groups for v in g]
     if cfg.voxel_m:
         voxel = float(cfg.voxel_m)
     else:
@@ -284,6 +290,6 @@ def densify(views: list[View], cfg: DenseConfig, out_ply: Path, progress=None) -
     normals = estimate_normals(pts, vdir)
     write_points_ply(out_ply, pts, cols, normals)
     raw = int(sum(len(c[0]) for c in chunks))
-    log.info("dense: %d stereo pairs, %d raw points -> %d fused points (voxel %.3f m)", len(pairs), raw, len(pts),
-             voxel)
-    return {"stereo_pairs": len(pairs), "raw_points": raw, "fused_points": int(len(pts)), "voxel_m": voxel}
+    log.info("dense: %d stereo pairs in %d model(s), %d raw points -> %d fused points (voxel %.3f m)", len(jobs),
+             len(view_groups), raw, len(pts), voxel)
+    return {"stereo_pairs": len(jobs), "raw_points": raw, "fused_points": int(len(pts)), "voxel_m": voxel}

@@ -122,3 +122,16 @@ def estimate_depths_from_points(poses: list[Pose], intrinsics: list[CameraIntrin
         if ok.sum() >= 10:
             out[k] = float(np.median(z[ok]))
     return out
+
+
+def depth_to_box(poses: list[Pose], box) -> np.ndarray:
+    """Distance (N,) along each optical axis to where it enters ``box`` (slab method); NaN if it misses."""
+    c = np.array([p.t for p in poses])
+    d = np.array([p.R[:, 2] for p in poses])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (box.min - c) / d
+        t2 = (box.max - c) / d
+    t_near = np.nanmax(np.minimum(t1, t2), axis=1)
+    t_far = np.nanmin(np.maximum(t1, t2), axis=1)
+    hit = (t_far >= np.maximum(t_near, 0.0)) & (t_near > 0)
+    return np.where(hit, t_near, np.nan)

@@ -52,7 +52,7 @@ class ReconPaths:
 
     @property
     def model(self) -> Path:
-        """Binary COLMAP model (cameras.bin, images.bin, points3D.bin, ...)."""
+        """Largest binary COLMAP model (cameras.bin, images.bin, points3D.bin, ...); others in sparse/1, ..."""
         return self.out.sparse / "0"
 
     @property
@@ -163,22 +163,24 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
         return {"images": len(images().records)}
 
     def do_matching() -> dict:
-        online = source / "online_map.ply" if is_run_folder(source) else None
-        return sfm.match_features(images(), paths.database, paths.pairs, cfg, online_map=online)
+        run = is_run_folder(source)
+        return sfm.match_features(images(), paths.database, paths.pairs, cfg,
+                                  online_map=source / "online_map.ply" if run else None,
+                                  mission=source / "mission.json" if run else None)
 
     def do_mapping() -> dict:
         res = sfm.run_mapping(images(), paths.database, paths.model, cfg)
         return dict(res.__dict__)
 
     def do_export() -> dict:
-        sfm.export_model(paths.model, paths.model_text, paths.sparse_ply)
+        sfm.export_model(paths.out.sparse, paths.model_text, paths.sparse_ply)
         return {"text_model": str(paths.model_text)}
 
     def do_dense() -> dict:
-        views = dense.views_from_model(paths.model, images().image_root)
+        groups = [dense.views_from_model(m, images().image_root) for m in sfm.model_dirs(paths.out.sparse)]
         paths.out.dense.mkdir(parents=True, exist_ok=True)
         with progress("stereo pairs") as update:
-            summary = dense.densify(views, cfg.dense, paths.fused, progress=update)
+            summary = dense.densify(groups, cfg.dense, paths.fused, progress=update)
         atomic_write_json(paths.out.dense / "summary.json", summary)
         return summary
 

@@ -7,6 +7,7 @@ the extraction stage only; a rerun of extraction starts a fresh database (and re
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import tempfile
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import DependencyMissingError, ReconstructionError
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Box3, Pose
 from swarmscan.recon.config import ReconConfig
 from swarmscan.recon.inputs import ImageSet
 
@@ -123,13 +124,46 @@ def choose_matcher(images: ImageSet, cfg: ReconConfig) -> str:
     return "exhaustive" if len(images.records) <= cfg.matching.exhaustive_max_images else "sequential"
 
 
-def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None) -> np.ndarray:
-    from swarmscan.recon.pairs import estimate_depths_from_points
+def _mission_hints(mission: Path | None) -> tuple[Box3 | None, float | None]:
+    """The planner's rough building box and distance D from ``mission.json`` (no ground truth)."""
+    if mission is None or not Path(mission).exists():
+        return None, None
+    try:
+        d = json.loads(Path(mission).read_text())
+    except (OSError, ValueError):
+        return None, None
+    box = None
+    b = d.get("building")
+    if isinstance(b, dict) and "min" in b and "max" in b:
+        box = Box3.from_dict(b)
+    params = d.get("parameters") if isinstance(d.get("parameters"), dict) else {}
+    dist = params.get("D_m", d.get("distance_m"))
+    return box, (float(dist) if isinstance(dist, (int, float)) and dist > 0 else None)
 
-    default = cfg.matching.scene_depth_m or 10.0
+
+def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None,
+                  mission: Path | None = None) -> np.ndarray:
+    """Distance from each camera to the surface it looks at, from what the flight knew.
+
+    In order: a configured value; the optical axis cast onto the planner's rough building box (a little
+    short of the wall, since the box is grown by a margin); the online map's points in view; the
+    mission's distance D; 10 m.
+    """
+    from swarmscan.recon.pairs import depth_to_box, estimate_depths_from_points
+
     poses = [r.T_world_cam_prior for r in images.records]
     intr = [r.intrinsics for r in images.records]
-    if cfg.matching.scene_depth_m is None and online_map is not None and online_map.exists():
+    if cfg.matching.scene_depth_m:
+        return np.full(len(poses), float(cfg.matching.scene_depth_m))
+    box, dist = _mission_hints(mission)
+    default = dist or 10.0
+    if box is not None:
+        depth = depth_to_box(poses, box)
+        ok = np.isfinite(depth) & (depth > 0.3)
+        if ok.mean() > 0.5:
+            log.info("scene depth from the mission's building box: median %.1f m", float(np.median(depth[ok])))
+            return np.where(ok, depth, default)
+    if online_map is not None and online_map.exists():
         try:
             import trimesh
 
@@ -140,12 +174,13 @@ def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None) -
     return np.full(len(poses), default)
 
 
-def select_pairs(images: ImageSet, cfg: ReconConfig, online_map: Path | None = None) -> list[tuple[str, str]]:
+def select_pairs(images: ImageSet, cfg: ReconConfig, online_map: Path | None = None,
+                 mission: Path | None = None) -> list[tuple[str, str]]:
     """Pose-guided pairs as image names."""
     from swarmscan.recon.pairs import pose_guided_pairs
 
     recs = images.records
-    depths = _scene_depths(images, cfg, online_map)
+    depths = _scene_depths(images, cfg, online_map, mission)
     idx = pose_guided_pairs([r.T_world_cam_prior for r in recs], [r.intrinsics for r in recs], depths,
                             streams=[(r.drone_id, r.seq) for r in recs], max_neighbors=cfg.matching.max_neighbors,
                             min_overlap=cfg.matching.min_overlap, max_view_angle_deg=cfg.matching.max_view_angle_deg)
@@ -153,7 +188,7 @@ def select_pairs(images: ImageSet, cfg: ReconConfig, online_map: Path | None = N
 
 
 def match_features(images: ImageSet, db_path: Path, pairs_path: Path, cfg: ReconConfig,
-                   online_map: Path | None = None) -> dict:
+                   online_map: Path | None = None, mission: Path | None = None) -> dict:
     """Match with the chosen strategy; returns a summary (matcher, pairs tried, verified pairs)."""
     pycolmap = import_pycolmap()
     matcher = choose_matcher(images, cfg)
@@ -164,7 +199,7 @@ def match_features(images: ImageSet, db_path: Path, pairs_path: Path, cfg: Recon
         db.clear_two_view_geometries()
     n = len(images.records)
     if matcher == "pose":
-        pairs = select_pairs(images, cfg, online_map)
+        pairs = select_pairs(images, cfg, online_map, mission)
         pairs_path.parent.mkdir(parents=True, exist_ok=True)
         pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
         log.info("matching %d pose-guided pairs", len(pairs))
@@ -204,17 +239,21 @@ class MappingResult:
     num_images: int
     """Input images."""
     num_registered: int
-    """Images registered in the kept model."""
+    """Distinct images registered in the kept models."""
     num_points: int
     """Sparse 3D points."""
     num_models: int
     """Models produced (only the largest is kept)."""
     aligned_to_priors: bool
-    """Whether the model was put into the mission frame with the pose priors."""
+    """Whether the models were put into the mission frame with the pose priors."""
     mean_reproj_error_px: float
     """Mean reprojection error, pixels."""
     mapper: str = ""
     """Mapper whose model was kept (incremental or global)."""
+    num_kept_models: int = 1
+    """Models written (``sparse/0``, ``sparse/1``, ...), all in the mission frame when priors exist."""
+    num_registered_largest: int = 0
+    """Images in the largest model."""
 
 
 def _map_once(pycolmap, mapper: str, images: ImageSet, db_path: Path, out: Path, cfg: ReconConfig) -> dict:
@@ -236,13 +275,44 @@ def _map_once(pycolmap, mapper: str, images: ImageSet, db_path: Path, out: Path,
     return pycolmap.incremental_mapping(db_path, images.image_root, out, opts)
 
 
-def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConfig) -> MappingResult:
-    """SfM into ``model_dir`` (binary COLMAP model), metric in the mission frame when priors exist.
+def model_dirs(sparse_dir: Path) -> list[Path]:
+    """The models of a sparse folder, COLMAP style: ``0`` (largest), ``1``, ... ."""
+    d = Path(sparse_dir)
+    return sorted((p for p in d.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name)) \
+        if d.is_dir() else []
 
-    ``auto``: incremental mapping (it uses the position priors inside bundle adjustment); when it leaves
-    images out (it splits where few points are shared, e.g. round a building corner) the global mapper,
-    which sees all pairs at once, is tried too and the model with more registered images is kept. Above
-    ``global_min_images`` images ``auto`` goes straight to the global mapper (much faster on large sets).
+
+def _kept_models(models: dict, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> tuple[list, int]:
+    """Models to keep and the number of distinct images they register.
+
+    Without priors only the largest model is kept (the others live in frames of their own). With priors
+    every model of at least ``min_model_images`` images that aligns to the priors is kept: they all sit in
+    the mission frame, so a flight split into parts (front, roof, back) still yields all its parts.
+    """
+    ordered = sorted(models.values(), key=lambda r: r.num_reg_images(), reverse=True)
+    if not use_priors:
+        return ordered[:1], ordered[0].num_reg_images() if ordered else 0
+    kept, names = [], set()
+    for rec in ordered:
+        if rec.num_reg_images() < cfg.mapping.min_model_images:
+            continue
+        if align_to_priors(rec, images, cfg):
+            kept.append(rec)
+            names |= {im.name for im in rec.images.values() if im.has_pose}
+        elif not kept:  # the largest model is kept even if it cannot be aligned
+            kept.append(rec)
+            names |= {im.name for im in rec.images.values() if im.has_pose}
+    return kept, len(names)
+
+
+def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConfig) -> MappingResult:
+    """SfM into ``model_dir`` (binary COLMAP model, the largest) and its siblings ``1``, ``2``, ... .
+
+    The models are metric in the mission frame when priors exist. ``auto``: incremental mapping (it uses
+    the position priors inside bundle adjustment); when it leaves images out (it splits where few points
+    are shared, e.g. round a building corner) the global mapper, which sees all pairs at once, is tried
+    too and the result registering more images is kept. From ``global_min_images`` images on ``auto``
+    goes straight to the global mapper (much faster on large sets).
     """
     pycolmap = import_pycolmap()
     mapper = cfg.mapping.mapper
@@ -252,39 +322,44 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
     tries = [mapper] if mapper != "auto" else (["global"] if n >= cfg.mapping.global_min_images
                                                 else ["incremental", "global"])
     use_priors = cfg.mapping.use_pose_priors and images.has_poses
-    tmp = Path(tempfile.mkdtemp(prefix=".mapping.", dir=model_dir.parent))
+    sparse = model_dir.parent
+    tmp = Path(tempfile.mkdtemp(prefix=".mapping.", dir=sparse))
     try:
-        best, best_models, used = None, {}, ""
+        best, best_n, used, n_models = None, 0, "", 0
         for k, m in enumerate(tries):
             models = _map_once(pycolmap, m, images, db_path, tmp / f"{k}_{m}", cfg)
             if not models:
                 log.warning("mapping (%s): no model could be initialised", m)
                 continue
-            cand = max(models.values(), key=lambda r: r.num_reg_images())
-            log.info("mapping (%s): %d model(s), largest has %d/%d images", m, len(models), cand.num_reg_images(), n)
-            if best is None or cand.num_reg_images() > best.num_reg_images():
-                best, best_models, used = cand, models, m
-            if best.num_reg_images() >= cfg.mapping.fallback_below_fraction * n:
+            kept, n_reg = _kept_models(models, images, cfg, use_priors)
+            log.info("mapping (%s): %d model(s), %d kept, %d/%d images registered", m, len(models), len(kept),
+                     n_reg, n)
+            if best is None or n_reg > best_n:
+                best, best_n, used, n_models = kept, n_reg, m, len(models)
+            if best_n >= cfg.mapping.fallback_below_fraction * n:
                 break
-        if best is None:
+        if not best:
             raise ReconstructionError("mapping: no model could be initialised (too few matches between images; "
                                       "they may not overlap)")
-        aligned = align_to_priors(best, images, cfg) if use_priors else False
-        n_reg = best.num_reg_images()
-        frac = n_reg / max(1, n)
+        frac = best_n / max(1, n)
         if frac < cfg.mapping.min_registered_fraction:
-            raise ReconstructionError(f"mapping: only {n_reg} of {n} images registered ({frac:.0%}); the images do "
+            raise ReconstructionError(f"mapping: only {best_n} of {n} images registered ({frac:.0%}); the images do "
                                       f"not overlap enough")
-        staging = tmp / "kept"
-        staging.mkdir()
-        best.write_binary(str(staging))
-        if model_dir.exists():
-            shutil.rmtree(model_dir)
-        staging.rename(model_dir)
-        res = MappingResult(n, n_reg, best.num_points3D(), len(best_models), aligned,
-                            float(best.compute_mean_reprojection_error()), used)
-        log.info("mapping: %d/%d images registered (%s), %d points, reprojection %.2f px", n_reg, n, used,
-                 res.num_points, res.mean_reproj_error_px)
+        staged = []
+        for k, rec in enumerate(best):
+            d = tmp / f"kept_{k}"
+            d.mkdir()
+            rec.write_binary(str(d))
+            staged.append(d)
+        for old in model_dirs(sparse):
+            shutil.rmtree(old)
+        for k, d in enumerate(staged):
+            d.rename(sparse / str(k))
+        res = MappingResult(n, best_n, int(sum(r.num_points3D() for r in best)), n_models, use_priors,
+                            float(best[0].compute_mean_reprojection_error()), used, len(best),
+                            best[0].num_reg_images())
+        log.info("mapping: %d/%d images registered in %d model(s) (%s), %d points, reprojection %.2f px", best_n, n,
+                 len(best), used, res.num_points, res.mean_reproj_error_px)
         return res
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -316,28 +391,42 @@ def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
     return True
 
 
-def export_model(model_dir: Path, text_dir: Path, ply_path: Path) -> None:
-    """COLMAP text model (for Meshroom/OpenMVS converters) and the sparse points as PLY."""
+def export_model(sparse_dir: Path, text_dir: Path, ply_path: Path) -> None:
+    """COLMAP text models (``text``, ``text_1``, ...: what Meshroom/OpenMVS converters read) and all sparse
+    points as one PLY."""
+    from swarmscan.recon.ply import write_points_ply
+
     pycolmap = import_pycolmap()
-    rec = pycolmap.Reconstruction(str(model_dir))
-    tmp = Path(tempfile.mkdtemp(prefix=".text.", dir=text_dir.parent))
-    try:
-        rec.write_text(str(tmp))
-        if text_dir.exists():
-            shutil.rmtree(text_dir)
-        tmp.rename(text_dir)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    rec.export_PLY(str(ply_path))
+    xyz, rgb = [], []
+    for k, mdir in enumerate(model_dirs(sparse_dir)):
+        rec = pycolmap.Reconstruction(str(mdir))
+        out = text_dir if k == 0 else text_dir.with_name(f"{text_dir.name}_{k}")
+        tmp = Path(tempfile.mkdtemp(prefix=".text.", dir=out.parent))
+        try:
+            rec.write_text(str(tmp))
+            if out.exists():
+                shutil.rmtree(out)
+            tmp.rename(out)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        for p in rec.points3D.values():
+            xyz.append(p.xyz)
+            rgb.append(p.color)
+    if not xyz:
+        raise ReconstructionError("export: the sparse models have no 3D points")
+    write_points_ply(ply_path, np.asarray(xyz), np.asarray(rgb, np.uint8))
 
 
-def load_model_poses(model_dir: Path) -> dict[str, Pose]:
-    """Registered images' T_world_cam from a COLMAP model, by image name."""
+def load_model_poses(sparse_dir: Path) -> dict[str, Pose]:
+    """Registered images' T_world_cam over all models of a sparse folder (or one model folder), by name."""
     pycolmap = import_pycolmap()
-    rec = pycolmap.Reconstruction(str(model_dir))
-    out = {}
-    for im in rec.images.values():
-        if im.has_pose:
-            m = im.cam_from_world().matrix()
-            out[im.name] = Pose(m[:, :3], m[:, 3]).inverse()
+    sparse_dir = Path(sparse_dir)
+    dirs = [sparse_dir] if (sparse_dir / "images.bin").exists() else model_dirs(sparse_dir)
+    out: dict[str, Pose] = {}
+    for mdir in dirs:
+        rec = pycolmap.Reconstruction(str(mdir))
+        for im in rec.images.values():
+            if im.has_pose and im.name not in out:
+                m = im.cam_from_world().matrix()
+                out[im.name] = Pose(m[:, :3], m[:, 3]).inverse()
     return out
