@@ -36,3 +36,21 @@ def snake_sequence(small_world) -> Sequence:
     return make_sequence(renderer, scn.camera, wp, np.pi / 2, 0.0, speed_mps=1.0, fps=scn.frame_rate_hz,
                          telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=3,
                          keep_depth=True)
+
+
+@pytest.fixture(scope="session")
+def localized(snake_sequence):
+    """The localizer run once over the snake; every estimate, and an online map fed from its keyframes."""
+    from swarmscan.perception.localizer import DroneLocalizer
+    from swarmscan.perception.online_map import OnlineMap
+
+    seq = snake_sequence
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+    online_map = OnlineMap()
+    estimates = []
+    for frame, tm in zip(seq.frames, seq.telemetry, strict=True):
+        est = loc.update(frame, tm)
+        estimates.append(est)
+        if len(est.new_points_world):
+            online_map.add_points(frame.drone_id, est.new_points_world, est.new_points_rgb)
+    return loc, estimates, online_map

@@ -198,8 +198,8 @@ def _detect(px: np.ndarray, inv_depth: np.ndarray, T_world_cam: Pose, intrinsics
     border_px = edge
     if n_beyond >= c.min_background:
         first_bg = float(np.min(coord[bg_beyond]))
-        if first_bg - edge < 3 * c.max_gap_px:
-            border_px = 0.5 * (edge + first_bg)  # the border lies between the last wall and the first background
+        # the border lies between the last wall track and the first background one, near the wall's
+        border_px = edge + min(0.5 * (first_bg - edge), 0.25 * c.max_gap_px)
         confidence = float(max(0.5, min(1.0, n_beyond / (3.0 * c.min_background))))
     elif gray is not None and not np.isfinite(stop) and inside >= c.min_empty_fraction * size:
         # nothing tracked beyond: is it empty (sky) or just not triangulated yet? Compare corner densities.

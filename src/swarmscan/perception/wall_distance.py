@@ -3,8 +3,9 @@
 The center keeps the distance D to the facade with it (paper section 3.1: "on each step the drone tries to keep
 the desired distance to the building using a distance approximation from the online map"). Only points that
 project into the central part of the image count — that is the wall the drone faces — and the estimate is robust:
-the nearest dense surface is found from a low depth percentile, points far behind it (background seen past a
-corner or through a gap) are dropped, and the distance is the median depth of what remains. A balcony or
+the sorted depths are split into surfaces at gaps, the nearest surface holding a fair share of the points is
+the wall ahead (background seen past a corner or through a gap lies behind it), and the distance is its
+median depth. A balcony or
 protrusion in front of the camera therefore *does* shorten the distance (the drone should back off), while a few
 wrong triangulations do not move it.
 """
@@ -28,10 +29,13 @@ class WallDistanceConfig:
 
     central_fraction: float = 0.5
     """Width and height of the central image window, as a fraction of the image (0.5 = middle half)."""
-    near_percentile: float = 10.0
-    """Depth percentile that marks the nearest dense surface (robust to a few close outliers)."""
-    surface_depth_ratio: float = 1.35
-    """Points deeper than this times the near depth belong to something behind the wall ahead."""
+    gap_m: float = 0.3
+    """Sorted depths split into surfaces at gaps wider than this (metres) ..."""
+    gap_relative: float = 0.08
+    """... or than this fraction of the depth, whichever is larger (a pilaster 0.25 m out stays wall)."""
+    min_surface_fraction: float = 0.2
+    """The wall ahead is the nearest surface holding at least this fraction of the points (a balcony filling
+    a fifth of the view counts; a few wrong triangulations do not)."""
     min_points: int = 8
     """Fewer points than this in the window: no estimate."""
     max_depth_m: float = 60.0
@@ -40,8 +44,8 @@ class WallDistanceConfig:
     def __post_init__(self) -> None:
         if not 0.0 < self.central_fraction <= 1.0:
             raise ConfigError(f"central_fraction must be in (0, 1], got {self.central_fraction}")
-        if self.surface_depth_ratio <= 1.0:
-            raise ConfigError(f"surface_depth_ratio must be > 1, got {self.surface_depth_ratio}")
+        if not 0.0 < self.min_surface_fraction <= 1.0:
+            raise ConfigError(f"min_surface_fraction must be in (0, 1], got {self.min_surface_fraction}")
         if self.min_points < 3:
             raise ConfigError(f"min_points must be >= 3, got {self.min_points}")
 
@@ -55,7 +59,7 @@ class WallDistance:
     distance_m: float
     """Median depth along the optical axis of the wall points in the central window, metres."""
     nearest_m: float
-    """The near-percentile depth (closest dense part of the wall ahead), metres; useful as a safety value."""
+    """The 5th-percentile depth of that surface (its closest part), metres; useful as a safety value."""
     perpendicular_m: float
     """Distance from the camera to the plane fitted to the wall points, metres (NaN if not fitted)."""
     normal_world: np.ndarray
@@ -69,6 +73,22 @@ class WallDistance:
 def _no_estimate(n: int) -> WallDistance:
     nan = float("nan")
     return WallDistance(False, nan, nan, nan, np.full(3, nan), n, nan)
+
+
+def nearest_surface(depth_m: np.ndarray, config: WallDistanceConfig | None = None) -> np.ndarray:
+    """Mask (N,) of the depths (N,) that belong to the nearest surface holding enough of them."""
+    c = config or WallDistanceConfig()
+    z = np.asarray(depth_m, float)
+    order = np.argsort(z)
+    zs = z[order]
+    gaps = np.diff(zs) > np.maximum(c.gap_m, c.gap_relative * zs[1:])
+    label = np.concatenate([[0], np.cumsum(gaps)])
+    counts = np.bincount(label)
+    big = np.flatnonzero(counts >= c.min_surface_fraction * len(z))
+    chosen = int(big[0]) if big.size else int(np.argmax(counts))
+    mask = np.zeros(len(z), bool)
+    mask[order[label == chosen]] = True
+    return mask
 
 
 def estimate_wall_distance(points_world: np.ndarray, T_world_cam: Pose, intrinsics: CameraIntrinsics,
@@ -91,12 +111,12 @@ def estimate_wall_distance(points_world: np.ndarray, T_world_cam: Pose, intrinsi
     pw = p[front][in_win]
     if zw.size < c.min_points:
         return _no_estimate(int(zw.size))
-    z_near = float(np.percentile(zw, c.near_percentile))
-    surface = zw <= z_near * c.surface_depth_ratio
+    surface = nearest_surface(zw, c)
     zs, ps = zw[surface], pw[surface]
     if zs.size < c.min_points:
         return _no_estimate(int(zs.size))
-    q25, q50, q75 = np.percentile(zs, [25, 50, 75])
+    q5, q25, q50, q75 = np.percentile(zs, [5, 25, 50, 75])
+    z_near = float(q5)
     perp, normal = float("nan"), np.full(3, np.nan)
     if zs.size >= 10:
         centroid = np.median(ps, axis=0)

@@ -1,0 +1,50 @@
+import numpy as np
+import trimesh
+from baselines import VOOnly
+
+
+def _errors(estimates, seq):
+    return np.array([np.linalg.norm(e.T_world_cam.t - T.t) for e, T in zip(estimates, seq.T_world_cam_true,
+                                                                            strict=True)])
+
+
+def test_localizer_error_over_a_snake_segment(snake_sequence, localized):
+    seq = snake_sequence
+    loc, estimates, _ = localized
+    path_m = float(np.linalg.norm(np.diff(seq.positions_true, axis=0), axis=1).sum())
+    assert path_m > 30.0
+    err = _errors(estimates, seq)
+    mae, mx = float(err.mean()), float(err.max())
+    print(f"localizer over {path_m:.1f} m: MAE {mae:.3f} m, max {mx:.3f} m")
+    assert mae < 0.20 and mx < 0.50
+    assert sum(e.status == "map" for e in estimates) > 0.9 * len(estimates)
+    rot_err = [np.degrees(np.arccos(np.clip((np.trace(e.T_world_cam.R.T @ T.R) - 1) / 2, -1, 1)))
+               for e, T in zip(estimates, seq.T_world_cam_true, strict=True)]
+    assert np.mean(rot_err) < 0.7 and np.max(rot_err) < 2.5
+    # the returned covariance is a real covariance and the velocity the real speed (1 m/s) when cruising
+    assert all(np.all(np.linalg.eigvalsh(e.position_cov_m2) > 0) for e in estimates)
+    speeds = [np.linalg.norm(e.velocity_world_mps) for e in estimates[20:45]]
+    assert abs(np.median(speeds) - 1.0) < 0.1
+
+
+def test_vo_plus_filter_beats_vo_alone(snake_sequence, localized):
+    seq = snake_sequence
+    _, estimates, _ = localized
+    vo = VOOnly(seq.intrinsics, seq.T_world_cam_true[0])
+    vo_err = np.array([np.linalg.norm(vo.update(f, tm).t - T.t)
+                       for f, tm, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True)])
+    err = _errors(estimates, seq)
+    print(f"VO alone: MAE {vo_err.mean():.3f} max {vo_err.max():.3f}; VO + filter + map: MAE {err.mean():.3f}")
+    assert err.mean() < 0.85 * vo_err.mean()
+
+
+def test_online_map_from_keyframes_is_on_the_facade_and_saved(tmp_path, localized):
+    _, estimates, online_map = localized
+    path = online_map.save_ply(tmp_path / "online_map.ply")
+    cloud = trimesh.load(path)
+    xyz = np.asarray(cloud.vertices)
+    assert len(xyz) > 2000
+    front = xyz[(xyz[:, 0] > 0.5) & (xyz[:, 0] < 11.5) & (xyz[:, 2] > 0.5) & (xyz[:, 2] < 5.5)]
+    on_facade = (front[:, 1] > -1.15) & (front[:, 1] < 0.15)  # wall y = 0, pilasters, balconies 1 m out
+    print(f"online map: {len(xyz)} points, {on_facade.mean():.1%} of the facade-box points on the facade")
+    assert len(front) > 1000 and on_facade.mean() > 0.8
