@@ -120,3 +120,23 @@ def test_missing_source_is_input_error(tmp_path):
 
     with pytest.raises(InputDataError, match="does not exist"):
         reconstruct(tmp_path / "nothing")
+
+
+def test_plain_photos_take_focal_length_from_exif_else_a_guess(tmp_path):
+    from PIL import Image
+
+    from swarmscan.recon.config import ReconConfig
+    from swarmscan.recon.inputs import load_image_folder
+
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        im = Image.fromarray(rng.integers(0, 255, (240, 320, 3), dtype=np.uint8))
+        exif = Image.Exif()
+        exif.get_ifd(0x8769)[0xA405] = 24  # 24 mm equivalent: fx = 24/36 * width
+        im.save(tmp_path / f"e{k}.jpg", exif=exif)
+        Image.fromarray(rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)).save(tmp_path / f"g{k}.png")
+    ims = {r.name: r for r in load_image_folder(tmp_path, ReconConfig(default_hfov_deg=60.0)).records}
+    assert ims["e0.jpg"].intrinsics.fx == pytest.approx(24 / 36 * 320)
+    assert ims["g0.png"].intrinsics.hfov_rad == pytest.approx(np.radians(60.0))
+    assert ims["e0.jpg"].camera_key != ims["g0.png"].camera_key
+    assert not any(r.intrinsics_known or r.T_world_cam_prior is not None for r in ims.values())

@@ -29,6 +29,9 @@ def import_pycolmap():
         import pycolmap
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise DependencyMissingError("photogrammetry needs pycolmap: pip install 'swarmscan[recon]'") from exc
+    # COLMAP's own (glog) INFO lines only when our logging is at DEBUG; warnings always.
+    debug = logging.getLogger("swarmscan").getEffectiveLevel() <= logging.DEBUG
+    pycolmap.logging.minloglevel = 0 if debug else 1
     return pycolmap
 
 
