@@ -26,7 +26,7 @@ cv2.setNumThreads(1)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "perception"))
 
 from baselines import VOOnly  # noqa: E402
-from seqgen import TelemetryNoise, make_sequence  # noqa: E402
+from seqgen import TelemetryNoise, iter_sequence  # noqa: E402
 
 from swarmscan.perception.localizer import DroneLocalizer  # noqa: E402
 from swarmscan.perception.online_map import OnlineMap  # noqa: E402
@@ -74,42 +74,42 @@ def main() -> None:
     row_m = (1 - scn.mission.overlap) * b
     size = scn.world_config().size_m
     wp = snake_waypoints(1.0, 1.0 + args.sub_width, 1.5, size[2] - 1.0, row_m, D, args.length)
-    t0 = time.perf_counter()
     renderer = make_renderer(build_world(scn.world_config()))
-    seq = make_sequence(renderer, K, wp, np.pi / 2, 0.0, speed_mps=args.speed, fps=scn.frame_rate_hz,
-                        telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=args.seed)
-    renderer.close()
-    path_m = float(np.linalg.norm(np.diff(seq.positions_true, axis=0), axis=1).sum())
-    print(f"scenario {args.scenario}: D = {D} m, rows {row_m:.2f} m apart, {len(seq.frames)} frames of "
-          f"{K.width}x{K.height} at {scn.frame_rate_hz} Hz, path {path_m:.1f} m "
-          f"(rendered in {time.perf_counter() - t0:.1f} s)")
-
-    vo = VisualOdometry(K)
+    vo, online_map = VisualOdometry(K), OnlineMap()
+    loc = base = None
+    cpu = {"render": 0.0, "vo": 0.0, "loc": 0.0}
+    err, vo_err, truth = [], [], []
     t = time.process_time()
-    for f in seq.frames:
+    # frames are rendered and consumed one at a time, so long paths need no memory for their images
+    for f, tm, T, _ in iter_sequence(renderer, K, wp, np.pi / 2, 0.0, speed_mps=args.speed, fps=scn.frame_rate_hz,
+                                     telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(),
+                                     seed=args.seed):
+        if loc is None:  # the drone is placed exactly at the planned start (the path's first point)
+            loc, base = DroneLocalizer(K, T), VOOnly(K, T)
+        t1 = time.process_time()
+        cpu["render"] += t1 - t
         vo.process(f.image_rgb)
-    vo_fps = len(seq.frames) / (time.process_time() - t)
-    print(f"VO front-end: {vo_fps:.1f} frames/s on one core ({vo.n_keyframes} keyframes, {vo.n_lost} losses)")
-
-    loc = DroneLocalizer(K, seq.T_world_cam_true[0])
-    online_map = OnlineMap()
-    err = []
-    t = time.process_time()
-    for f, tm, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True):
+        t2 = time.process_time()
         est = loc.update(f, tm)
+        t3 = time.process_time()
+        cpu["vo"] += t2 - t1
+        cpu["loc"] += t3 - t2
         online_map.add_points(f.drone_id, est.new_points_world, est.new_points_rgb)
         err.append(np.linalg.norm(est.T_world_cam.t - T.t))
-    loc_fps = len(seq.frames) / (time.process_time() - t)
-    err = np.array(err)
-    print(f"localizer: {loc_fps:.1f} frames/s on one core; error MAE {err.mean():.3f} +- {err.std():.3f} m, "
+        vo_err.append(np.linalg.norm(base.update(f, tm).t - T.t))
+        truth.append(T.t)
+        t = time.process_time()
+    renderer.close()
+    n = len(err)
+    path_m = float(np.linalg.norm(np.diff(np.array(truth), axis=0), axis=1).sum())
+    err, vo_err = np.array(err), np.array(vo_err)
+    print(f"scenario {args.scenario}: D = {D} m, rows {row_m:.2f} m apart, {n} frames of {K.width}x{K.height} at "
+          f"{scn.frame_rate_hz} Hz, path {path_m:.1f} m (rendering took {cpu['render']:.1f} s CPU)")
+    print(f"VO front-end: {n / cpu['vo']:.1f} frames/s on one core ({vo.n_keyframes} keyframes, {vo.n_lost} losses)")
+    print(f"localizer: {n / cpu['loc']:.1f} frames/s on one core; error MAE {err.mean():.3f} +- {err.std():.3f} m, "
           f"max {err.max():.3f} m over {path_m:.1f} m; map {len(online_map)} voxels, "
           f"scale correction {loc.scale_observer.total_correction:.4f}, flow scale {loc.flow_scale:.3f}")
-
-    base = VOOnly(K, seq.T_world_cam_true[0])
-    vo_err = np.array([np.linalg.norm(base.update(f, tm).t - T.t)
-                       for f, tm, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True)])
     print(f"VO alone (telemetry-scaled): MAE {vo_err.mean():.3f} +- {vo_err.std():.3f} m, max {vo_err.max():.3f} m")
-
 
 if __name__ == "__main__":
     main()

@@ -76,11 +76,16 @@ def smooth_path(waypoints: np.ndarray, speed_mps: float, t_s: np.ndarray, smooth
     return np.array([np.mean([position_at(w, s_cum, (t + o) * speed_mps) for o in offs], axis=0) for t in t_s])
 
 
-def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray, yaw_rad: float, pitch_rad: float,
+def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray, yaw_rad: float, pitch_rad: float,
                   speed_mps: float = 1.0, fps: float = 10.0, telemetry_hz: float = 20.0,
-                  noise: TelemetryNoise = TelemetryNoise(), seed: int = 0, drone_id: str = "d0",
-                  keep_depth: bool = False, yaw_wobble_rad: float = np.radians(1.0)) -> Sequence:
-    """Render the camera flying ``waypoints`` (N, 3) at constant speed with a slowly wobbling heading."""
+                  noise: TelemetryNoise | None = None, seed: int = 0, drone_id: str = "d0",
+                  yaw_wobble_rad: float = np.radians(1.0)):
+    """Yield (CameraFrame, telemetry since the last frame, true T_world_cam, true depth) along the path.
+
+    The camera flies ``waypoints`` (N, 3) at constant speed with a slowly wobbling heading; one frame is rendered
+    at a time, so long paths need no memory for all their images.
+    """
+    noise = TelemetryNoise() if noise is None else noise
     rng = np.random.default_rng(seed)
     w = np.asarray(waypoints, float)
     _, dur = polyline_path(w, speed_mps)
@@ -94,7 +99,6 @@ def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
     vel = np.gradient(pos, t_all, axis=0)
     scale = 1.0 + noise.flow_scale_error * (1.0 if rng.random() < 0.5 else -1.0)
     drift_phase = rng.uniform(0, 2 * np.pi)
-    frames, tms, truths, depths = [], [], [], []
     pending: list[Telemetry] = []
     i_tm = 0
     for k, t in enumerate(t_fr):
@@ -116,12 +120,23 @@ def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
         j = int(np.searchsorted(t_all, t - 1e-9))
         T = Pose.from_yaw_pitch(pos[j], float(yaw[j]), float(pitch[j]))
         res = renderer.render(T, intrinsics)
-        frames.append(CameraFrame(drone_id, k, float(t), res.rgb, intrinsics, float(pitch[j])))
-        tms.append(pending)
+        yield CameraFrame(drone_id, k, float(t), res.rgb, intrinsics, float(pitch[j])), pending, T, res.depth_m
         pending = []
+
+
+def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray, yaw_rad: float, pitch_rad: float,
+                  speed_mps: float = 1.0, fps: float = 10.0, telemetry_hz: float = 20.0,
+                  noise: TelemetryNoise | None = None, seed: int = 0, drone_id: str = "d0",
+                  keep_depth: bool = False, yaw_wobble_rad: float = np.radians(1.0)) -> Sequence:
+    """The whole rendered sequence in memory (see :func:`iter_sequence`)."""
+    frames, tms, truths, depths = [], [], [], []
+    for f, tm, T, d in iter_sequence(renderer, intrinsics, waypoints, yaw_rad, pitch_rad, speed_mps, fps,
+                                     telemetry_hz, noise, seed, drone_id, yaw_wobble_rad):
+        frames.append(f)
+        tms.append(tm)
         truths.append(T)
         if keep_depth:
-            depths.append(res.depth_m)
+            depths.append(d)
     return Sequence(frames, tms, truths, depths, intrinsics)
 
 
