@@ -232,7 +232,7 @@ def _detect(px: np.ndarray, inv_depth: np.ndarray, T_world_cam: Pose, intrinsics
                 empty_rows = ratios[0][1]
         if not (np.isfinite(d_wall) and np.isfinite(d_beyond)) or d_beyond > c.empty_density_ratio * d_wall:
             return _not_found(kind, n_wall)
-        confidence = 0.4
+        confidence = 0.5
         band = (int(o_lo), int(o_hi)) if axis == 1 else empty_rows
         end_img = _texture_end(gray, axis, towards_high, edge * sgn, band, c)
         if not np.isfinite(end_img):

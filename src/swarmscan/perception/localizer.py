@@ -146,6 +146,8 @@ class PoseEstimate:
     """(K, 2) pixels of tracks triangulated at this keyframe (landmarks or not), for edge detection."""
     track_inv_depth: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(K,) their inverse depth in this camera, 1/m (about 0 for far background)."""
+    keyframe_gray: np.ndarray | None = None
+    """(H, W) uint8 grey (undistorted) image on keyframes, for the edge detectors' sky test; None otherwise."""
 
     @property
     def position_world(self) -> np.ndarray:
@@ -594,4 +596,5 @@ class DroneLocalizer:
             n_tracked=len(tracks), n_pnp_inliers=n_inl, is_keyframe=step.is_keyframe, n_refound=n_refound,
             new_points_world=new_xyz, new_points_rgb=new_rgb,
             visible_points_world=self.landmarks.xyz[tracks.landmark[lm_sel]].copy(),
-            visible_points_px=tracks.px[lm_sel].astype(float), track_px=track_px, track_inv_depth=track_inv)
+            visible_points_px=tracks.px[lm_sel].astype(float), track_px=track_px, track_inv_depth=track_inv,
+            keyframe_gray=gray if step.is_keyframe else None)
