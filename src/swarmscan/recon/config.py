@@ -21,9 +21,9 @@ class MatchingConfig:
 
     matcher: str = "auto"
     """``auto`` (pose-guided with poses, else sequential/exhaustive), ``pose``, ``sequential``, ``exhaustive``."""
-    max_neighbors: int = 12
+    max_neighbors: int = 6
     """Pose-guided: at most this many partners per image, the best overlapping first."""
-    min_overlap: float = 0.15
+    min_overlap: float = 0.3
     """Pose-guided: minimum fraction of one view's footprint that falls inside the other view."""
     max_view_angle_deg: float = 60.0
     """Pose-guided: maximum angle between two optical axes for a pair."""
