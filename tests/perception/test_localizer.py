@@ -48,3 +48,26 @@ def test_online_map_from_keyframes_is_on_the_facade_and_saved(tmp_path, localize
     on_facade = (front[:, 1] > -1.15) & (front[:, 1] < 0.15)  # wall y = 0, pilasters, balconies 1 m out
     print(f"online map: {len(xyz)} points, {on_facade.mean():.1%} of the facade-box points on the facade")
     assert len(front) > 1000 and on_facade.mean() > 0.8
+
+
+def test_recovers_from_tracking_loss(snake_sequence):
+    """Four black frames (camera blocked) mid-row: the filter coasts on telemetry, then tracking resumes."""
+    import dataclasses
+
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    seq = snake_sequence
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+    blocked = range(70, 74)
+    statuses, err = [], []
+    for k, (f, tm, T) in enumerate(zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True)):
+        if k in blocked:
+            f = dataclasses.replace(f, image_rgb=np.zeros_like(f.image_rgb))
+        est = loc.update(f, tm)
+        statuses.append(est.status)
+        err.append(np.linalg.norm(est.T_world_cam.t - T.t))
+    err = np.array(err)
+    assert "lost" in statuses[70:75]
+    assert all(s == "map" for s in statuses[80:90])  # tracking against the map again within 2 s
+    print(f"with a 0.8 s blackout: MAE {err.mean():.3f} m, max {err.max():.3f} m")
+    assert err[70:80].max() < 0.4 and err.mean() < 0.25
