@@ -1,18 +1,27 @@
 import pytest
+import yaml
 
 from swarmscan.sim.scenario import Scenario
 
 
-def tiny_scenario(**mission) -> Scenario:
-    """The `small` preset shrunk so that a whole mission simulates in well under a minute of CPU."""
-    d = {
+def tiny_dict(**mission) -> dict:
+    """The `small` preset shrunk so that a whole mission simulates in about a minute of CPU."""
+    return {
         "extends": "small",
         "name": "tiny",
-        "world": {"size_m": [7.0, 4.0, 3.5], "ground_floor_height_m": 0.0, "balcony_every": 2},
-        "mission": {"n_drones": 2, "distance_m": 3.0, "gap_m": 1.0, "speed_mps": 1.5,
+        "world": {"size_m": [8.0, 4.0, 3.5], "ground_floor_height_m": 0.0, "balcony_every": 2},
+        "mission": {"n_drones": 2, "distance_m": 3.0, "gap_m": 2.0, "speed_mps": 1.5,
                     "rough_bounds_margin_m": 0.5, "min_separation_m": 1.5, **mission},
     }
-    return Scenario.from_dict(d)
+
+
+def tiny_scenario(**mission) -> Scenario:
+    return Scenario.from_dict(tiny_dict(**mission))
+
+
+def write_tiny_yaml(path, **mission):
+    path.write_text(yaml.safe_dump(tiny_dict(**mission)))
+    return path
 
 
 @pytest.fixture(scope="session")
@@ -21,5 +30,6 @@ def tiny_run(tmp_path_factory):
     from swarmscan.pipeline.simulate import run_simulation
 
     out = tmp_path_factory.mktemp("tiny_run")
-    flight = run_simulation(tiny_scenario(), out)
-    return out, flight
+    scenario = tiny_scenario()
+    flight = run_simulation(scenario, out)
+    return out, flight, scenario

@@ -25,8 +25,15 @@ def test_paper_preset_is_section_4_2():
     s = load_scenario("paper")
     assert s.world_config().size_m == (60.0, 40.0, 30.0)
     m = s.mission
-    assert (m.n_drones, m.speed_mps, m.battery_s, m.distance_m, m.overlap) == (3, 1.0, 300.0, 5.0, 0.4)
-    assert s.drone.battery.battery_s == 300.0 and s.drone.battery.cruise_speed_mps == 1.0
+    assert (m.n_drones, m.speed_mps, m.distance_m, m.overlap) == (3, 1.0, 5.0, 0.4)
+    assert s.drone.battery.cruise_speed_mps == 1.0
+    # the one documented departure: the paper's 5-minute battery cannot fly 40 % overlap with a real camera
+    from swarmscan.pipeline.simulate import plan_for_scenario
+    from swarmscan.sim.world import build_world
+
+    mission = plan_for_scenario(s, build_world(s.world_config()).building_box)
+    assert mission.feasible and s.drone.battery.battery_s == m.battery_s
+    assert min(p.path_length_m for p in mission.drones) > 300.0 * m.speed_mps
 
 
 def test_small_and_tello_presets():

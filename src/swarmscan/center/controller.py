@@ -30,7 +30,7 @@ class FollowerConfig:
     """Proportional gain of the yaw loop, 1/s."""
     max_yaw_rate_radps: float = np.radians(45.0)
     """Largest commanded yaw rate, rad/s."""
-    distance_gain: float = 0.5
+    distance_gain: float = 0.2
     """Fraction of the measured wall-distance error applied to the target per update (low-pass)."""
     max_distance_correction_m: float = 2.0
     """Largest shift of the facade target along the viewing direction, metres."""

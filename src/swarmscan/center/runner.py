@@ -131,6 +131,9 @@ class DronePilot:
         await self.drone.connect()
         await self.drone.set_gimbal_pitch(float(self.pitch[0]))
         await self.drone.takeoff()
+        # the adapter's take-off flew the plan's take-off leg: follow from the first waypoint after it
+        while not self.follower.done and self.follower.segment == "takeoff":
+            self.follower.index += 1
         ev.emit(0.0, self.drone_id, "takeoff", "took off")
         try:
             while True:
@@ -311,7 +314,9 @@ class MissionRunner:
         if pts is None or not len(pts):
             return None
         wd = estimate_wall_distance(pts, T_world_cam, intrinsics)
-        return wd.distance_m if wd.ok else None
+        # keep D to the nearest dense part of the wall ahead (a balcony, a pilaster), not to its median:
+        # that is the distance that matters for safety and for the footprint on what stands out
+        return wd.nearest_m if wd.ok else None
 
     def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
         """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""

@@ -1,5 +1,10 @@
-# The paper's simulated experiment (section 4.2): a 60 x 40 x 30 m building, three drones at 1 m/s with
-# five minutes of battery, distance D = 5 m to the walls, 40 % overlap between rows.
+# The paper's simulated experiment (section 4.2): a 60 x 40 x 30 m building, three drones at 1 m/s,
+# distance D = 5 m to the walls, 40 % overlap between rows.
+# One departure, on purpose: the paper's five-minute battery cannot fly this plan. With a real (pinhole)
+# 90 deg x 74 deg camera at D = 5 m, 40 % overlap needs rows 4.5 m apart and a ~820 m snake per drone
+# (`swarmscan plan` says so and what would fix it); the paper's 345 m come from its footprint formula,
+# which leaves gaps between rows. So the battery here is 20 minutes; everything else is the paper's.
+# Frames at 5 Hz (0.2 m of motion between frames at 1 m/s) keep the simulation affordable.
 name: paper
 description: The paper's section 4.2 experiment - 60 x 40 x 30 m, 3 drones, 1 m/s, 5 min, D = 5 m, overlap 0.4.
 seed: 42
@@ -11,11 +16,11 @@ camera:
   width: 640
   height: 480
   hfov_deg: 90.0
-frame_rate_hz: 10.0
+frame_rate_hz: 5.0
 physics_rate_hz: 50.0
 drone:
   preset: paper
-  battery_s: 300.0
+  battery_s: 1200.0
   cruise_speed_mps: 1.0
   hover_height_m: 2.0
 wind:
@@ -31,7 +36,7 @@ mission:
   overlap: 0.4
   gap_m: 2.0
   speed_mps: 1.0
-  battery_s: 300.0
+  battery_s: 1200.0
   rough_bounds_margin_m: 2.0
   takeoff_height_m: 2.0
   min_separation_m: 3.0

@@ -1,0 +1,79 @@
+"""End to end on the simulator: plan, fly two drones at once on VO + Kalman filter, store, measure."""
+
+import ast
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+import swarmscan
+from swarmscan.center.store import FrameStore
+from swarmscan.evaluation.trajectory import read_tum
+from swarmscan.run_folder import RunFolder
+from swarmscan.sim.truth_store import TruthStore
+
+# Stated bounds for the tiny scenario (D = 3 m, ~100 m per drone, wind and noisy telemetry).
+MAE_BOUND_M = 0.5
+MAX_BOUND_M = 1.2
+
+
+def test_all_drones_finish_safely_and_within_error_bounds(tiny_run):
+    out, flight, scenario = tiny_run
+    assert set(flight["drones"]) == {"d0", "d1"}
+    for d, s in flight["drones"].items():
+        assert s["finished"], d
+        assert s["captures_taken"] == s["captures_planned"] > 0, d
+        assert s["mae_m"] < MAE_BOUND_M, (d, s["mae_m"])
+        assert s["max_m"] < MAX_BOUND_M, (d, s["max_m"])
+    assert flight["collisions"] == []
+    assert flight["min_true_separation_m"] >= scenario.mission.min_separation_m
+    assert flight["min_true_building_distance_m"] > 1.0
+
+
+def test_run_folder_holds_images_poses_truth_and_map(tiny_run):
+    out, flight, _ = tiny_run
+    run = RunFolder(out)
+    with FrameStore(run.frames_db, readonly=True) as store:
+        frames = list(store.frames())
+    truth = TruthStore(run.truth_db, readonly=True).frame_poses()
+    assert len(frames) == sum(s["images_stored"] for s in flight["drones"].values())
+    errs = []
+    for f in frames:
+        assert f.image_path.read_bytes()[:2] == b"\xff\xd8"
+        errs.append(np.linalg.norm(f.T_world_cam.t - truth[(f.drone_id, f.seq)].t))
+    assert float(np.median(errs)) < MAE_BOUND_M
+    for d in flight["drones"]:
+        est, gt = read_tum(run.trajectory(d, "est")), read_tum(run.trajectory(d, "gt"))
+        assert len(est.t_s) == len(gt.t_s) > 100
+    cloud = trimesh.load(run.online_map)
+    assert len(cloud.vertices) > 1000
+    metrics = json.loads(run.metrics.read_text())
+    assert math.isclose(metrics["flight"]["min_true_separation_m"], flight["min_true_separation_m"])
+    assert (out / "trajectories.png").stat().st_size > 10_000
+    assert (out / "plan.png").exists() and run.mission.exists() and run.true_mesh.exists()
+
+
+def test_ground_truth_cannot_reach_the_control_center():
+    """Structural: neither the center nor perception imports the simulator (which owns the truth)."""
+    root = Path(swarmscan.__file__).parent
+    for pkg in ("center", "perception", "drones"):
+        for py in (root / pkg).glob("*.py"):
+            if py.name == "sim_adapter.py":
+                continue  # the simulator's own adapter: it is the sim side of the Drone interface
+            tree = ast.parse(py.read_text())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                for n in names:
+                    assert not n.startswith("swarmscan.sim"), f"{py.relative_to(root)} imports {n}"
+                    assert not n.startswith("swarmscan.evaluation"), f"{py.relative_to(root)} imports {n}"
+    from swarmscan.drones.messages import CameraFrame, Telemetry
+
+    for cls in (CameraFrame, Telemetry):
+        fields = set(cls.__dataclass_fields__)
+        assert not any("true" in f or "gt" == f or "truth" in f for f in fields), fields
