@@ -195,48 +195,85 @@ def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, 
     return p_world.astype(np.float32), colors.astype(np.uint8)
 
 
+def _voxel_keys(pts: np.ndarray, voxel_m: float) -> np.ndarray:
+    ijk = np.floor(pts / voxel_m).astype(np.int64) + (1 << 20)
+    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+def _aggregate(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unique keys, per-key sums of ``values`` (N, C) and counts."""
+    uniq, inv = np.unique(keys, return_inverse=True)
+    sums = np.stack([np.bincount(inv, weights=values[:, a], minlength=len(uniq)) for a in range(values.shape[1])], 1)
+    return uniq, sums, np.bincount(inv, minlength=len(uniq)).astype(float)
+
+
+class VoxelFuser:
+    """Streaming fusion: each stereo cloud is reduced to one row per voxel (sums, count) as it arrives, so
+    memory follows the number of voxels, not the number of raw stereo points."""
+
+    def __init__(self, voxel_m: float):
+        self.voxel_m = float(voxel_m)
+        self._keys: list[np.ndarray] = []
+        self._sums: list[np.ndarray] = []
+        self._counts: list[np.ndarray] = []
+        self.raw_points = 0
+
+    def add(self, pts: np.ndarray, cols: np.ndarray, centre: np.ndarray) -> None:
+        """One stereo cloud: points (M, 3), colours (M, 3), the reference camera centre (3,)."""
+        if len(pts) == 0:
+            return
+        p = np.asarray(pts, np.float64)
+        vdir = np.asarray(centre, float) - p
+        vdir /= np.maximum(np.linalg.norm(vdir, axis=1, keepdims=True), 1e-9)
+        k, sm, cnt = _aggregate(_voxel_keys(p, self.voxel_m), np.hstack([p, np.asarray(cols, np.float64), vdir]))
+        self._keys.append(k)
+        self._sums.append(sm)
+        self._counts.append(cnt)
+        self.raw_points += len(p)
+
+    def result(self, min_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points (K, 3), colours (K, 3) uint8 and mean unit view directions (K, 3) (point -> camera) of the
+        voxels that at least ``min_views`` different clouds hit."""
+        if not self._keys:
+            return np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3))
+        uniq, inv = np.unique(np.concatenate(self._keys), return_inverse=True)
+        support = np.bincount(inv, minlength=len(uniq))  # one row per cloud and voxel: rows = distinct clouds
+        s_all = np.concatenate(self._sums)
+        c_all = np.bincount(inv, weights=np.concatenate(self._counts), minlength=len(uniq))
+        tot = np.stack([np.bincount(inv, weights=s_all[:, a], minlength=len(uniq)) for a in range(9)], 1)
+        keep = support >= min_views
+        tot, c_all = tot[keep], c_all[keep]
+        out_p = tot[:, 0:3] / c_all[:, None]
+        out_c = np.clip(np.round(tot[:, 3:6] / c_all[:, None]), 0, 255).astype(np.uint8)
+        out_v = tot[:, 6:9]
+        out_v /= np.maximum(np.linalg.norm(out_v, axis=1, keepdims=True), 1e-9)
+        return out_p, out_c, out_v
+
+
 def fuse_points(chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]], voxel_m: float,
                 min_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fuse per-pair clouds: chunks of (points (M,3), colours (M,3), view centre (3,)).
-
-    Returns points (K, 3), colours (K, 3) uint8 and mean unit view direction (K, 3) (point -> camera) of the
-    voxels that at least ``min_views`` different chunks hit.
-    """
-    if not chunks:
-        return np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3))
-    pts = np.concatenate([c[0] for c in chunks]).astype(np.float64)
-    cols = np.concatenate([c[1] for c in chunks]).astype(np.float64)
-    src = np.concatenate([np.full(len(c[0]), k, np.int64) for k, c in enumerate(chunks)])
-    centres = np.array([c[2] for c in chunks])
-    vdir = centres[src] - pts
-    vdir /= np.maximum(np.linalg.norm(vdir, axis=1, keepdims=True), 1e-9)
-    ijk = np.floor(pts / voxel_m).astype(np.int64) + (1 << 20)
-    key = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
-    uniq, inv = np.unique(key, return_inverse=True)
-    pair_key = np.unique(inv * len(chunks) + src)
-    support = np.bincount(pair_key // len(chunks), minlength=len(uniq))
-    keep = support >= min_views
-    cnt = np.bincount(inv, minlength=len(uniq)).astype(float)
-    out_p = np.stack([np.bincount(inv, weights=pts[:, a], minlength=len(uniq)) for a in range(3)], 1) / cnt[:, None]
-    out_c = np.stack([np.bincount(inv, weights=cols[:, a], minlength=len(uniq)) for a in range(3)], 1) / cnt[:, None]
-    out_v = np.stack([np.bincount(inv, weights=vdir[:, a], minlength=len(uniq)) for a in range(3)], 1)
-    out_v /= np.maximum(np.linalg.norm(out_v, axis=1, keepdims=True), 1e-9)
-    return out_p[keep], np.clip(np.round(out_c[keep]), 0, 255).astype(np.uint8), out_v[keep]
+    """Fuse clouds given as (points (M,3), colours (M,3), view centre (3,)); see :class:`VoxelFuser`."""
+    fuser = VoxelFuser(voxel_m)
+    for pts, cols, centre in chunks:
+        fuser.add(pts, cols, centre)
+    return fuser.result(min_views)
 
 
-def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16) -> np.ndarray:
-    """PCA normals (N, 3) of a cloud, oriented towards the cameras that saw each point."""
+def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16, block: int = 200000) -> np.ndarray:
+    """PCA normals (N, 3) of a cloud, oriented towards the cameras that saw each point (blockwise in memory)."""
     from scipy.spatial import cKDTree
 
     n = len(points)
     if n < 3:
         return np.tile([0.0, 0.0, 1.0], (n, 1))
     k = min(k, n)
-    _, idx = cKDTree(points).query(points, k=k)
-    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    normals = vecs[:, :, 0]
+    tree = cKDTree(points)
+    normals = np.empty((n, 3))
+    for a in range(0, n, block):
+        _, idx = tree.query(points[a:a + block], k=k)
+        nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
+        normals[a:a + block] = vecs[:, :, 0]
     flip = np.einsum("ni,ni->n", normals, view_dirs) < 0
     normals[flip] *= -1
     return normals
@@ -269,13 +306,6 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
             cache[key] = _load_rgb(group[k].path)
         return cache[key]
 
-    chunks = []
-    for n_done, (g, i, j) in enumerate(jobs):
-        p, c = stereo_pair_points(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
-        if len(p):
-            chunks.append((p, c, g[i].T_world_cam.t))
-        if progress is not None:
-            progress(n_done + 1, len(jobs))
     views = [v for g in view_groups for v in g]
     if cfg.voxel_m:
         voxel = float(cfg.voxel_m)
@@ -283,13 +313,19 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
         scale = min(1.0, cfg.max_image_size_px / max(views[0].K.width, views[0].K.height))
         pix = np.median([v.depth_range_m[1] / (v.K.fx * scale) for v in views])
         voxel = float(1.5 * pix)
-    pts, cols, vdir = fuse_points(chunks, voxel, cfg.min_views)
+    fuser = VoxelFuser(voxel)
+    for n_done, (g, i, j) in enumerate(jobs):
+        p, c = stereo_pair_points(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
+        fuser.add(p, c, g[i].T_world_cam.t)
+        if progress is not None:
+            progress(n_done + 1, len(jobs))
+    pts, cols, vdir = fuser.result(cfg.min_views)
     if len(pts) < 100:
         raise ReconstructionError(f"dense: only {len(pts)} consistent points after fusion (stereo found no "
                                   f"agreeing depth; texture too weak or poses wrong)")
     normals = estimate_normals(pts, vdir)
     write_points_ply(out_ply, pts, cols, normals)
-    raw = int(sum(len(c[0]) for c in chunks))
+    raw = int(fuser.raw_points)
     log.info("dense: %d stereo pairs in %d model(s), %d raw points -> %d fused points (voxel %.3f m)", len(jobs),
              len(view_groups), raw, len(pts), voxel)
     return {"stereo_pairs": len(jobs), "raw_points": raw, "fused_points": int(len(pts)), "voxel_m": voxel}
