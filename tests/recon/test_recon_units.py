@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,3 +141,21 @@ def test_plain_photos_take_focal_length_from_exif_else_a_guess(tmp_path):
     assert ims["g0.png"].intrinsics.hfov_rad == pytest.approx(np.radians(60.0))
     assert ims["e0.jpg"].camera_key != ims["g0.png"].camera_key
     assert not any(r.intrinsics_known or r.T_world_cam_prior is not None for r in ims.values())
+
+
+def test_matcher_choice_follows_what_is_known():
+    from swarmscan.recon.config import ReconConfig
+    from swarmscan.recon.inputs import ImageRecord, ImageSet
+    from swarmscan.recon.sfm import choose_matcher
+
+    def images(n, poses):
+        return ImageSet(Path("."), tuple(ImageRecord(f"{k}.jpg", Path(f"{k}.jpg"), "c", K, poses,
+                                                     Pose.identity() if poses else None) for k in range(n)), "x")
+
+    cfg = ReconConfig()
+    assert choose_matcher(images(500, True), cfg) == "pose"
+    assert choose_matcher(images(20, False), cfg) == "exhaustive"
+    assert choose_matcher(images(200, False), cfg) == "sequential"
+    cfg.matching.matcher = "pose"
+    with pytest.raises(ReconstructionError, match="needs estimated poses"):
+        choose_matcher(images(20, False), cfg)
