@@ -104,6 +104,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", help="run folder (default: render the small test fixture into a temp folder)")
     ap.add_argument("--full", action="store_true", help="also time the whole offline chain")
+    ap.add_argument("--orbit-rows", type=int, default=0,
+                    help="fixture: circle all four facades with this many rows (e.g. 3: ~150 images) instead of the "
+                         "small front+right set")
     ap.add_argument("--skip-compare", action="store_true", help="skip the matcher comparison")
     ap.add_argument("--max-features", type=int, default=2000)
     ap.add_argument("--threads", type=int, default=1)
@@ -120,7 +123,8 @@ def main() -> int:
             from fixture_data import build_run_folder
 
             t0 = time.perf_counter()
-            info = build_run_folder(work / "fixture")
+            info = build_run_folder(work / "fixture", all_facades=args.orbit_rows > 0,
+                                    n_rows=max(2, args.orbit_rows))
             run = info["root"]
             print(f"fixture: {info['n']} images rendered ({info['renderer']}) in {time.perf_counter() - t0:.1f} s")
         if not args.skip_compare:

@@ -37,6 +37,27 @@ def snake_poses(box: Box3, distance_m: float, rows_z_m: tuple[float, ...], step_
     return poses
 
 
+def orbit_poses(box: Box3, distance_m: float, rows_z_m: tuple[float, ...], step_m: float) -> list[Pose]:
+    """True T_world_cam circling all four facades (one ring per row), with 5 views round every corner."""
+    c = [np.array([box.min[0], box.min[1]]), np.array([box.max[0], box.min[1]]),
+         np.array([box.max[0], box.max[1]]), np.array([box.min[0], box.max[1]])]
+    poses = []
+    for z in rows_z_m:
+        for k in range(4):
+            th = np.radians(90.0 + 90.0 * k)
+            d = np.array([np.cos(th), np.sin(th)])
+            move = np.array([np.sin(th), -np.cos(th)])
+            a_pt, b_pt = c[k], c[(k + 1) % 4]
+            length = float(np.linalg.norm(b_pt - a_pt))
+            for t in np.arange(-1.0, length + 1.0 + 1e-9, step_m):
+                xy = a_pt + t * move - distance_m * d
+                poses.append(Pose.from_yaw_pitch([xy[0], xy[1], z], th, 0.0))
+            for a in th + np.radians([15.0, 30.0, 45.0, 60.0, 75.0]):
+                xy = b_pt + distance_m * np.array([np.cos(a - np.pi), np.sin(a - np.pi)])
+                poses.append(Pose.from_yaw_pitch([xy[0], xy[1], z], a, 0.0))
+    return poses
+
+
 def _make_render():
     """(render(T, K) -> rgb, true_mesh, building_box, name) from the simulator if present, else ray casting."""
     try:
@@ -63,7 +84,8 @@ def _make_render():
 
 def build_run_folder(root: Path, width: int = 640, height: int = 480, hfov_deg: float = 75.0,
                      distance_m: float = 5.0, step_m: float = 1.5, pos_noise_m: float = 0.03,
-                     rot_noise_deg: float = 0.3, seed: int = 0) -> dict:
+                     rot_noise_deg: float = 0.3, seed: int = 0, all_facades: bool = False,
+                     n_rows: int = 2) -> dict:
     """Render the set into a new run folder at ``root``; returns a dict with the truth for the tests."""
     from scipy.spatial.transform import Rotation
 
@@ -73,8 +95,8 @@ def build_run_folder(root: Path, width: int = 640, height: int = 480, hfov_deg: 
     rf = RunFolder(Path(root)).ensure()
     render, mesh, box, renderer_name = _make_render()
     h = float(box.size[2])
-    rows = (0.3 * h, 0.7 * h)
-    true_poses = snake_poses(box, distance_m, rows, step_m)
+    rows = tuple(np.linspace(0.25, 0.75, n_rows) * h) if n_rows > 1 else (0.5 * h,)
+    true_poses = (orbit_poses if all_facades else snake_poses)(box, distance_m, rows, step_m)
     K = CameraIntrinsics.from_fov(width, height, np.radians(hfov_deg))
     rng = np.random.default_rng(seed)
     store = FrameStore(rf.frames_db)
