@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "percepti
 from baselines import VOOnly  # noqa: E402
 from seqgen import TelemetryNoise, iter_sequence  # noqa: E402
 
-from swarmscan.perception.localizer import DroneLocalizer  # noqa: E402
+from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig  # noqa: E402
 from swarmscan.perception.online_map import OnlineMap  # noqa: E402
 from swarmscan.perception.vo import VisualOdometry  # noqa: E402
 
@@ -61,7 +61,11 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=1.0, help="flight speed, m/s")
     ap.add_argument("--seed", type=int, default=3, help="telemetry noise seed")
     ap.add_argument("--sub-width", type=float, default=10.0, help="width of the snake along the facade, metres")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a LocalizerConfig field (numbers only), e.g. --set pnp_position_std_m=0.05")
+    ap.add_argument("--trace", type=Path, default=None, help="write per-frame errors to this .npz")
     args = ap.parse_args()
+    overrides = {k: float(v) for k, v in (a.split("=", 1) for a in args.set)}
 
     from swarmscan.sim.render import make_renderer
     from swarmscan.sim.scenario import load_scenario
@@ -85,7 +89,7 @@ def main() -> None:
                                      telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(),
                                      seed=args.seed):
         if loc is None:  # the drone is placed exactly at the planned start (the path's first point)
-            loc, base = DroneLocalizer(K, T), VOOnly(K, T)
+            loc, base = DroneLocalizer(K, T, LocalizerConfig(**overrides)), VOOnly(K, T)
         t1 = time.process_time()
         cpu["render"] += t1 - t
         vo.process(f.image_rgb)
@@ -95,20 +99,23 @@ def main() -> None:
         cpu["vo"] += t2 - t1
         cpu["loc"] += t3 - t2
         online_map.add_points(f.drone_id, est.new_points_world, est.new_points_rgb)
-        err.append(np.linalg.norm(est.T_world_cam.t - T.t))
+        err.append(est.T_world_cam.t - T.t)
         vo_err.append(np.linalg.norm(base.update(f, tm).t - T.t))
         truth.append(T.t)
         t = time.process_time()
     renderer.close()
     n = len(err)
     path_m = float(np.linalg.norm(np.diff(np.array(truth), axis=0), axis=1).sum())
-    err, vo_err = np.array(err), np.array(vo_err)
+    err_xyz = np.array(err)
+    err, vo_err = np.linalg.norm(err_xyz, axis=1), np.array(vo_err)
     print(f"scenario {args.scenario}: D = {D} m, rows {row_m:.2f} m apart, {n} frames of {K.width}x{K.height} at "
           f"{scn.frame_rate_hz} Hz, path {path_m:.1f} m (rendering took {cpu['render']:.1f} s CPU)")
     print(f"VO front-end: {n / cpu['vo']:.1f} frames/s on one core ({vo.n_keyframes} keyframes, {vo.n_lost} losses)")
     print(f"localizer: {n / cpu['loc']:.1f} frames/s on one core; error MAE {err.mean():.3f} +- {err.std():.3f} m, "
           f"max {err.max():.3f} m over {path_m:.1f} m; map {len(online_map)} voxels, "
           f"scale correction {loc.scale_observer.total_correction:.4f}, flow scale {loc.flow_scale:.3f}")
+    if args.trace:
+        np.savez(args.trace, err_xyz=err_xyz, vo_err=vo_err, truth=np.array(truth))
     print(f"VO alone (telemetry-scaled): MAE {vo_err.mean():.3f} +- {vo_err.std():.3f} m, max {vo_err.max():.3f} m")
 
 if __name__ == "__main__":

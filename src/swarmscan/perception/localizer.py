@@ -79,6 +79,9 @@ class LocalizerConfig:
     """Normalised cross-correlation a re-found patch must reach."""
     refind_max_candidates: int = 250
     """At most this many old landmarks are searched per keyframe."""
+    refind_max_view_change_rad: float = np.radians(25.0)
+    """Only landmarks seen now from within this angle of where they were first seen are searched (the patch
+    must still look alike; the next snake row sees the previous one's points from the other side)."""
     refind_min_age_s: float = 4.0
     """Only landmarks created at least this long ago count as the older map to re-find."""
     anchor_min_points: int = 12
@@ -406,7 +409,7 @@ class DroneLocalizer:
         w, h = self.intrinsics.width, self.intrinsics.height
         d = lm.xyz[ids] - T_world_cam.t
         d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        similar_view = np.sum(d * lm.view_dir[ids], axis=1) > np.cos(np.radians(25.0))
+        similar_view = np.sum(d * lm.view_dir[ids], axis=1) > np.cos(c.refind_max_view_change_rad)
         ok = ((z > 0.3) & (uv[:, 0] >= margin) & (uv[:, 0] < w - margin) & (uv[:, 1] >= margin)
               & (uv[:, 1] < h - margin) & similar_view)
         ids, uv = ids[ok], uv[ok]
