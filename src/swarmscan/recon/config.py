@@ -43,7 +43,7 @@ class MappingConfig:
 
     mapper: str = "auto"
     """``auto``, ``incremental`` (COLMAP, uses the priors in bundle adjustment) or ``global`` (GLOMAP)."""
-    global_min_images: int = 400
+    global_min_images: int = 800
     """``auto`` uses the global mapper directly from this many images on (faster on large sets)."""
     fallback_below_fraction: float = 0.95
     """``auto`` also tries the global mapper when incremental mapping registers less than this fraction."""
