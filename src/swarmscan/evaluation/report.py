@@ -147,6 +147,11 @@ def model_preview(rf: RunFolder, max_points: int = 400000) -> str | None:
         idx = np.random.default_rng(0).choice(len(pts), max_points, replace=False)
         pts = pts[idx]
         cols = cols[idx] if cols is not None else None
+    box = _building_box(rf)
+    if box is not None:  # frame the building, not the car park around it
+        near = box.contains(pts, 1.5)
+        if near.sum() > 1000:
+            pts, cols = pts[near], (cols[near] if cols is not None else None)
     lo, hi = np.percentile(pts, 0.5, axis=0), np.percentile(pts, 99.5, axis=0)
     keep = np.all((pts >= lo) & (pts <= hi), axis=1)
     pts, cols = pts[keep], (cols[keep] if cols is not None else None)

@@ -69,7 +69,7 @@ class DenseConfig:
     """Images are downscaled to this longer side for stereo."""
     min_baseline_ratio: float = 0.06
     """Minimum baseline / scene depth of a stereo pair."""
-    max_baseline_ratio: float = 0.45
+    max_baseline_ratio: float = 0.9
     """Maximum baseline / scene depth of a stereo pair."""
     max_pair_angle_deg: float = 25.0
     """Maximum angle between the optical axes of a stereo pair."""
