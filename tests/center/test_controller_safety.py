@@ -45,10 +45,14 @@ def test_world_to_flu_forward_when_facing_plus_y():
 def test_distance_keeping_moves_target_towards_a_far_wall():
     P, yaw, pitch, segs, cap = _row_path()
     f = WaypointFollower(P, yaw, pitch, segs, cap, FollowerConfig(distance_gain=1.0))
-    f.observe_wall_distance(6.0, wanted_m=5.0)  # wall 1 m further than wanted -> move +y by 1 m
+    f.observe_wall_distance(6.0, wanted_m=5.0, p_world_est=P[0])  # wall 1 m too far -> move +y by 1 m
     np.testing.assert_allclose(f.target(), P[0] + [0.0, 1.0, 0.0], atol=1e-12)
-    f.observe_wall_distance(None, wanted_m=5.0)
+    f.observe_wall_distance(None, wanted_m=5.0, p_world_est=P[0])
     np.testing.assert_allclose(f.target(), P[0] + [0.0, 1.0, 0.0], atol=1e-12)
+    # measured again from where the drone got to: the target does not move on (no wind-up)
+    for _ in range(20):
+        f.observe_wall_distance(5.0, wanted_m=5.0, p_world_est=P[0] + [0.0, 1.0, 0.0])
+    np.testing.assert_allclose(f.target(), P[0] + [0.0, 1.0, 0.0], atol=1e-9)
 
 
 def test_trim_shortens_path_when_building_is_smaller():

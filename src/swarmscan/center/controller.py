@@ -20,8 +20,11 @@ class FollowerConfig:
 
     speed_mps: float = 1.0
     """Cruise speed along the path, m/s (the mission's speed)."""
-    reach_tolerance_m: float = 0.15
+    reach_tolerance_m: float = 0.2
     """A waypoint counts as reached within this distance of the estimated position, metres."""
+    pass_tolerance_m: float = 0.6
+    """... or once the drone has passed it along the path while no farther than this from it, metres
+    (at a camera-rate control loop a drone can step over a small sphere and would circle back)."""
     slow_radius_m: float = 0.8
     """Within this distance of a waypoint where the path turns sharply, the speed ramps down, metres."""
     min_speed_mps: float = 0.15
@@ -87,15 +90,33 @@ class WaypointFollower:
             p[:2] += self.distance_offset_m * np.array([np.cos(yaw), np.sin(yaw)])
         return p
 
-    def observe_wall_distance(self, measured_m: float | None, wanted_m: float) -> None:
-        """Feed a wall-distance measurement (metres along the view); positive error moves towards the wall."""
+    def observe_wall_distance(self, measured_m: float | None, wanted_m: float, p_world_est: np.ndarray) -> None:
+        """Feed a wall-distance measurement (metres along the view) taken at the estimated position.
+
+        The wanted offset of the target along the viewing direction is where the drone is now plus the
+        distance error; it is low-pass filtered. (Integrating the error instead winds up while the drone
+        is still moving and makes it swing in and out.)
+        """
         if measured_m is None or not np.isfinite(measured_m) or self.segment not in ("front", "back"):
             return
-        # the measurement is from the current (estimated) pose, which already includes the current offset
-        err = measured_m - wanted_m
-        new = self.distance_offset_m + self.cfg.distance_gain * err
+        yaw = self.yaw_rad[self.index]
+        f = np.array([np.cos(yaw), np.sin(yaw)])
+        here = float((np.asarray(p_world_est, float)[:2] - self.positions[self.index, :2]) @ f)
+        wanted = here + (measured_m - wanted_m)
+        new = self.distance_offset_m + self.cfg.distance_gain * (wanted - self.distance_offset_m)
         self.distance_offset_m = float(np.clip(new, -self.cfg.max_distance_correction_m,
                                                self.cfg.max_distance_correction_m))
+
+    def _reached(self, p: np.ndarray) -> bool:
+        delta = p - self.target()
+        dist = float(np.linalg.norm(delta))
+        if dist < self.cfg.reach_tolerance_m:
+            return True
+        if self.index == 0 or dist > self.cfg.pass_tolerance_m:
+            return False
+        incoming = self.positions[self.index] - self.positions[self.index - 1]
+        n = float(np.linalg.norm(incoming))
+        return n > 1e-6 and float(delta @ incoming) / n > 0.0  # beyond the waypoint along the leg
 
     def _turn_ahead(self) -> bool:
         """Whether the path turns sharply at the current waypoint (or ends there)."""
@@ -112,7 +133,7 @@ class WaypointFollower:
     def update(self, p_world_est: np.ndarray, yaw_est_rad: float) -> tuple[Command, list[int]]:
         """One control step. Returns the command and the indices of waypoints reached in this step."""
         reached: list[int] = []
-        while not self.done and np.linalg.norm(self.target() - p_world_est) < self.cfg.reach_tolerance_m:
+        while not self.done and self._reached(p_world_est):
             reached.append(self.index)
             self.index += 1
         if self.done:

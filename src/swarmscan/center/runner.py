@@ -182,7 +182,7 @@ class DronePilot:
         if cfg.keep_distance and self.follower.segment in ("front", "back"):
             d = self.runner.wall_distance(T, self.intrinsics, self.latest)
             if d is not None:
-                self.follower.observe_wall_distance(d, self.runner.distance_m)
+                self.follower.observe_wall_distance(d, self.runner.distance_m, p)
         if cfg.detect_edges:
             self._edges(frame, T)
         decision = safety.judge(self.drone_id, self.battery_frac, self.returning)
@@ -290,6 +290,7 @@ class MissionRunner:
         self.distance_m = float(_param(params, "D_m", 5.0))
         self.row_step_m = float(_param(params, "H_m", 1.0))
         self.rough_bounds: Box3 = mission.building
+        self.ground_z_m = float(mission.building.min[2])
         volumes = {p.id: _flight_volume(p.subarea, mission.building, self.distance_m) for p in mission.drones}
         self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
@@ -313,10 +314,11 @@ class MissionRunner:
             pts = self.online_map.points_in_box(c - r, c + r)
         if pts is None or not len(pts):
             return None
+        pts = np.asarray(pts)
+        pts = pts[pts[:, 2] > self.ground_z_m + 0.3]  # the ground in front of the wall is not the wall
         wd = estimate_wall_distance(pts, T_world_cam, intrinsics)
-        # keep D to the nearest dense part of the wall ahead (a balcony, a pilaster), not to its median:
-        # that is the distance that matters for safety and for the footprint on what stands out
-        return wd.nearest_m if wd.ok else None
+        # the nearest surface holding a fair share of the view: a balcony ahead shortens it (back off)
+        return wd.distance_m if wd.ok else None
 
     def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
         """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""
@@ -327,14 +329,15 @@ class MissionRunner:
         if px is None or inv is None or len(px) == 0:
             return None
         wall_d = self.wall_distance(T_world_cam, intrinsics, estimate) or self.distance_m
+        gray = getattr(estimate, "keyframe_gray", None)  # lets the detectors see sky / plain ground beyond
         x_border = None
         if abs(heading_world[0]) > 0.05:
             right_x = T_world_cam.R[0, 0]  # world x of the image's right direction
             side = "right" if heading_world[0] * right_x > 0 else "left"
-            b = detect_vertical_border(px, inv, T_world_cam, intrinsics, wall_d, side=side)
+            b = detect_vertical_border(px, inv, T_world_cam, intrinsics, wall_d, side=side, gray=gray)
             if b.found and b.confidence >= 0.5:
                 x_border = b.coordinate_m
-        roof = detect_roof_line(px, inv, T_world_cam, intrinsics, wall_d)
+        roof = detect_roof_line(px, inv, T_world_cam, intrinsics, wall_d, gray=gray)
         roof_z = roof.coordinate_m if roof.found and roof.confidence >= 0.5 else None
         return x_border, roof_z
 
