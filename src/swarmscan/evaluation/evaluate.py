@@ -68,6 +68,10 @@ def print_tables(result: dict) -> None:
                       f"{cams['position_mission_frame']['median_m'] * 100:.1f} cm")
             t.add_row("camera position error, aligned (median)", f"{cams['position_aligned']['median_m'] * 100:.1f} cm")
             t.add_row("metric scale error", f"{cams['scale_error']:.2%}")
+            for pm in cams.get("per_model", []) if len(cams.get("per_model", [])) > 1 else []:
+                t.add_row(f"  model {pm['model']} ({pm['images']} images): mission frame / aligned / scale",
+                          f"{pm['mission_frame_median_m'] * 100:.1f} / {pm['aligned_median_m'] * 100:.1f} cm / "
+                          f"{pm['scale_error']:.2%}")
         for label in ("dense", "dense_aligned", "sparse"):
             m = rec.get(label)
             if not m or not m.get("num_points"):

@@ -185,7 +185,21 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
     have_truth = rf.truth_db.exists()
     T_align = None
     if have_truth:
-        cams = camera_metrics(sfm_poses, _true_poses_by_name(rf, manifest))
+        from swarmscan.recon.sfm import model_dirs
+
+        true_by_name = _true_poses_by_name(rf, manifest)
+        cams = camera_metrics(sfm_poses, true_by_name)
+        # Each model on its own: a flight split into parts (front, roof, back) has parts that are each
+        # internally accurate but offset from one another by the flight's localisation error.
+        per_model = []
+        for mdir in model_dirs(paths.out.sparse):
+            c = camera_metrics(load_model_poses(mdir), true_by_name)
+            if "position_aligned" in c:
+                per_model.append({"model": mdir.name, "images": c["num_compared"],
+                                  "mission_frame_median_m": c["position_mission_frame"]["median_m"],
+                                  "aligned_median_m": c["position_aligned"]["median_m"],
+                                  "scale_error": c["scale_error"]})
+        cams["per_model"] = per_model
         result["cameras"] = cams
         if "sim3" in cams:
             T_align = cams["sim3"]
