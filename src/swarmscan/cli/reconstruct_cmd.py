@@ -24,6 +24,7 @@ def register(subparsers) -> None:
                    help="SfM mapper (auto: incremental with priors, global fallback / for large sets)")
     p.add_argument("--max-features", type=int, default=None, help="SIFT features per image (default 4000)")
     p.add_argument("--max-image-size", type=int, default=None, help="longer image side for SIFT, pixels")
+    p.add_argument("--vocab-tree", help="COLMAP vocabulary-tree file: loop detection for sequential matching")
     p.add_argument("--rerun-from", choices=STAGE_NAMES, help="redo this stage and every later one")
     p.add_argument("--no-dense", action="store_true", help="stop after the sparse model and its export")
     p.add_argument("--no-mesh", action="store_true", help="dense cloud but no mesh")
@@ -42,6 +43,10 @@ def run(args) -> int:
     cfg = ReconConfig()
     cfg.matching.matcher = args.matcher
     cfg.mapping.mapper = args.mapper
+    if args.vocab_tree:
+        if not Path(args.vocab_tree).is_file():
+            raise ConfigError(f"--vocab-tree {args.vocab_tree}: no such file")
+        cfg.matching.vocab_tree_path = str(Path(args.vocab_tree).resolve())
     if args.max_features is not None:
         if args.max_features < 100:
             raise ConfigError(f"--max-features {args.max_features}: use at least 100")
