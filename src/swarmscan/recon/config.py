@@ -51,6 +51,15 @@ class MappingConfig:
     """Use the drones' estimated positions as priors so the model is metric in the mission frame."""
     default_prior_std_m: float = 0.5
     """Prior position standard deviation when the store does not give one, metres."""
+    min_prior_std_m: float = 0.25
+    """Priors are never trusted tighter than this, metres. The flight's own covariance is over-confident: it
+    does not see the slow drift of visual odometry (decimetres over a facade), and priors held tighter than
+    that bend the model instead of only placing and scaling it."""
+    max_alignment_residual_sigmas: float = 1.5
+    """A model whose camera centres stay farther than this many prior standard deviations (median) from their
+    priors after the similarity alignment is rejected: it is broken (a wrong registration, a degenerate
+    part of the flight), not merely offset. (On a simulated flight, sound models stayed 0.1-0.2 m from their
+    priors, a broken one 0.8 m, with the default 0.5 m prior deviation.)"""
     refine_intrinsics: bool | None = None
     """Refine focal length/distortion in bundle adjustment; None: only when the camera is guessed."""
     min_model_images: int = 5

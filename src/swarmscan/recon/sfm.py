@@ -63,6 +63,12 @@ def refine_intrinsics(images: ImageSet, cfg: ReconConfig) -> bool:
     return not all(r.intrinsics_known for r in images.records)
 
 
+def prior_std_m(pos_std_m: float, cfg: ReconConfig) -> float:
+    """Standard deviation given to one image's position prior: the flight's own, floored."""
+    std = pos_std_m if np.isfinite(pos_std_m) and pos_std_m > 0 else cfg.mapping.default_prior_std_m
+    return max(float(std), cfg.mapping.min_prior_std_m)
+
+
 def extract_features(images: ImageSet, db_path: Path, cfg: ReconConfig) -> None:
     """Create the database: one camera per camera key, SIFT features of every image, pose priors."""
     pycolmap = import_pycolmap()
@@ -101,7 +107,7 @@ def extract_features(images: ImageSet, db_path: Path, cfg: ReconConfig) -> None:
             for r in images.records:
                 if r.T_world_cam_prior is None:
                     continue
-                std = r.pos_std_m if np.isfinite(r.pos_std_m) and r.pos_std_m > 0 else cfg.mapping.default_prior_std_m
+                std = prior_std_m(r.pos_std_m, cfg)
                 im = db_images[r.name]
                 prior = pycolmap.PosePrior(position=np.asarray(r.T_world_cam_prior.t, float),
                                            position_covariance=np.eye(3) * std ** 2,
@@ -381,8 +387,7 @@ def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
     if len(names) < 3:
         log.warning("mapping: only %d registered images have priors; model left in its own frame", len(names))
         return False
-    stds = [r.pos_std_m for r in images.records if np.isfinite(r.pos_std_m)]
-    std = float(np.median(stds)) if stds else cfg.mapping.default_prior_std_m
+    std = float(np.median([prior_std_m(r.pos_std_m, cfg) for r in images.records]))
     ransac = pycolmap.RANSACOptions()
     ransac.max_error = max(3.0 * std, 0.05)
     sim = pycolmap.align_reconstruction_to_locations(rec, names, np.asarray(locs, float), 3, ransac)
@@ -390,7 +395,15 @@ def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
         log.warning("mapping: alignment to the pose priors failed; model left as mapped")
         return False
     rec.transform(sim)
-    log.info("mapping: aligned to %d prior positions (scale change %.4f)", len(names), float(sim.scale))
+    centres = {im.name: im.projection_center() for im in rec.images.values() if im.has_pose}
+    resid = float(np.median([np.linalg.norm(centres[n] - p) for n, p in zip(names, locs, strict=True)]))
+    limit = cfg.mapping.max_alignment_residual_sigmas * std
+    if resid > limit:
+        log.warning("mapping: a model of %d images stays %.2f m (median) from its priors after alignment (limit "
+                    "%.2f m): rejected as broken", len(names), resid, limit)
+        return False
+    log.info("mapping: aligned to %d prior positions (scale change %.4f, median residual %.2f m)", len(names),
+             float(sim.scale), resid)
     return True
 
 
