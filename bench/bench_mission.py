@@ -41,9 +41,9 @@ def main() -> None:
     wall = time.perf_counter() - t0
     print(f"scenario {scenario.name}: {scenario.mission.n_drones} drones, run folder {out}")
     print(table1(flight))
-    vo = {d: round(s["vo_fps"], 1) for d, s in flight["drones"].items()}
+    vo = {d: round(s["localizer_fps_per_core"], 1) for d, s in flight["drones"].items()}
     print(f"mission {flight['mission_time_s']:.1f} s simulated in {wall:.1f} s wall "
-          f"(real-time factor {flight['real_time_factor']:.2f}); localizer frames/s per drone: {vo}")
+          f"(real-time factor {flight['real_time_factor']:.2f}); localizer frames per CPU-second: {vo}")
     print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     print(json.dumps({"events": flight["events"]}))
 

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from swarmscan.center.bounds_update import path_length_m, trim_path
 from swarmscan.center.controller import FollowerConfig, WaypointFollower, world_to_flu
@@ -53,6 +54,23 @@ def test_distance_keeping_moves_target_towards_a_far_wall():
     for _ in range(20):
         f.observe_wall_distance(5.0, wanted_m=5.0, p_world_est=P[0] + [0.0, 1.0, 0.0])
     np.testing.assert_allclose(f.target(), P[0] + [0.0, 1.0, 0.0], atol=1e-9)
+
+
+def test_the_front_correction_does_not_carry_over_to_the_back():
+    P, yaw, pitch, segs, cap = _row_path()
+    back = np.array([[10.0, 15.0, 2.0], [0.0, 15.0, 2.0]])  # the back facade, looking -y
+    P = np.vstack([P, back])
+    segs = segs + ["back", "back"]
+    yaw = np.concatenate([yaw, [-np.pi / 2, -np.pi / 2]])
+    f = WaypointFollower(P, yaw, np.zeros(len(P)), segs, np.ones(len(P), bool), FollowerConfig(distance_gain=1.0))
+    f.observe_wall_distance(6.5, wanted_m=5.0, p_world_est=P[0])  # front wall 1.5 m farther than planned
+    assert f.distance_offset_m == pytest.approx(1.5)
+    f.index = len(P) - 2  # on the back facade now
+    assert f.distance_offset_m == 0.0
+    np.testing.assert_allclose(f.target(), back[0], atol=1e-12)
+    f.observe_wall_distance(4.0, wanted_m=5.0, p_world_est=back[0])  # back wall 1 m too close: back off (+y)
+    np.testing.assert_allclose(f.target(), back[0] + [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(f.target(0), P[0] + [0.0, 1.5, 0.0], atol=1e-12)  # the front keeps its own
 
 
 def test_trim_shortens_path_when_building_is_smaller():

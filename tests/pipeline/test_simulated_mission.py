@@ -77,3 +77,24 @@ def test_ground_truth_cannot_reach_the_control_center():
     for cls in (CameraFrame, Telemetry):
         fields = set(cls.__dataclass_fields__)
         assert not any("true" in f or "gt" == f or "truth" in f for f in fields), fields
+
+
+def test_distance_to_the_uneven_wall_is_kept(tiny_run):
+    """True distance along the optical axis to the building (balconies, pilasters) at facade captures."""
+    out, _flight, scenario = tiny_run
+    run = RunFolder(out)
+    mesh = trimesh.load(run.true_mesh)
+    truth = TruthStore(run.truth_db, readonly=True).frame_poses()
+    with FrameStore(run.frames_db, readonly=True) as store:
+        frames = [f for f in store.frames() if f.segment in ("front", "back")]
+    first = {d: min(f.seq for f in frames if f.drone_id == d) for d in {f.drone_id for f in frames}}
+    # each drone's first capture is taken at the take-off point, before any wall distance was measured
+    poses = [truth[(f.drone_id, f.seq)] for f in frames if f.seq != first[f.drone_id]]
+    origins = np.array([T.t for T in poses])
+    axes = np.array([T.R[:, 2] for T in poses])
+    loc, ray_idx, _ = mesh.ray.intersects_location(origins, axes, multiple_hits=False)
+    dist = np.linalg.norm(loc - origins[ray_idx], axis=1)  # rays past the corner or over the roof miss
+    D = scenario.mission.distance_m
+    assert len(dist) >= 6
+    assert dist.min() > 0.6 * D
+    assert np.mean(np.abs(dist - D) < 0.3 * D) >= 0.9, np.round(np.sort(dist), 2)

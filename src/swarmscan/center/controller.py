@@ -72,7 +72,9 @@ class WaypointFollower:
         self.capture = np.asarray(capture, bool)
         self.cfg = config
         self.index = 0
-        self.distance_offset_m = 0.0  # current shift along the viewing direction (distance keeping)
+        # shift of the target along the viewing direction, per facade (distance keeping): the front's
+        # correction says nothing about the back wall, which the rough bounds may miss by another margin
+        self._offset_m = {"front": 0.0, "back": 0.0}
 
     @property
     def done(self) -> bool:
@@ -82,12 +84,17 @@ class WaypointFollower:
     def segment(self) -> str:
         return self.segments[min(self.index, len(self.segments) - 1)]
 
+    @property
+    def distance_offset_m(self) -> float:
+        """The distance-keeping shift of the current facade's targets along the view, metres (0 elsewhere)."""
+        return self._offset_m.get(self.segment, 0.0)
+
     def target(self, i: int | None = None) -> np.ndarray:
         i = self.index if i is None else i
         p = self.positions[i].copy()
-        if self.segments[i] in ("front", "back"):
+        if self.segments[i] in self._offset_m:
             yaw = self.yaw_rad[i]
-            p[:2] += self.distance_offset_m * np.array([np.cos(yaw), np.sin(yaw)])
+            p[:2] += self._offset_m[self.segments[i]] * np.array([np.cos(yaw), np.sin(yaw)])
         return p
 
     def observe_wall_distance(self, measured_m: float | None, wanted_m: float, p_world_est: np.ndarray) -> None:
@@ -104,8 +111,8 @@ class WaypointFollower:
         here = float((np.asarray(p_world_est, float)[:2] - self.positions[self.index, :2]) @ f)
         wanted = here + (measured_m - wanted_m)
         new = self.distance_offset_m + self.cfg.distance_gain * (wanted - self.distance_offset_m)
-        self.distance_offset_m = float(np.clip(new, -self.cfg.max_distance_correction_m,
-                                               self.cfg.max_distance_correction_m))
+        self._offset_m[self.segment] = float(np.clip(new, -self.cfg.max_distance_correction_m,
+                                                     self.cfg.max_distance_correction_m))
 
     def _reached(self, p: np.ndarray) -> bool:
         delta = p - self.target()

@@ -29,6 +29,7 @@ from swarmscan.center.store import FrameStore
 from swarmscan.drones.interface import Drone
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
+from swarmscan.perception.wall_distance import WallDistanceConfig, estimate_wall_distance
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +62,9 @@ class CenterConfig:
     """Abort (land everything) after this much mission time, seconds."""
     jpeg_quality: int = 92
     """Quality of stored JPEG images."""
+    localizer_threads: bool = True
+    """Run each drone's localizer in a worker thread so that several drones use several cores (OpenCV
+    releases the GIL); the results do not depend on it."""
 
 
 @dataclass
@@ -121,6 +125,8 @@ class DronePilot:
         self.trimmed_roof = False
         self.returning = False
         self.latest = None
+        self.roof_z_m: float | None = None
+        """The roof line as far as this drone knows: detected, else (None) the rough bound."""
 
     @property
     def drone_id(self) -> str:
@@ -143,9 +149,11 @@ class DronePilot:
                 telemetry = self.drone.drain_telemetry()
                 if telemetry:
                     self.battery_frac = telemetry[-1].battery_frac
-                t0 = time.perf_counter()
-                est = self.localizer.update(frame, telemetry)
-                self.log.vo_time_s += time.perf_counter() - t0
+                if self.runner.config.localizer_threads:
+                    est, dt = await asyncio.to_thread(_timed_update, self.localizer, frame, telemetry)
+                else:
+                    est, dt = _timed_update(self.localizer, frame, telemetry)
+                self.log.vo_time_s += dt
                 self.log.frames_seen += 1
                 T = est.T_world_cam
                 if self.log.T_world_cam_est:
@@ -180,9 +188,12 @@ class DronePilot:
         safety = self.runner.safety
         safety.update_position(self.drone_id, p)
         if cfg.keep_distance and self.follower.segment in ("front", "back"):
-            d = self.runner.wall_distance(T, self.intrinsics, self.latest)
+            roof_z = self.roof_z_m if self.roof_z_m is not None else self.runner.rough_roof_z_m
+            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=roof_z)
             if d is not None:
                 self.follower.observe_wall_distance(d, self.runner.distance_m, p)
+                log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,
+                             self.follower.distance_offset_m)
         if cfg.detect_edges:
             self._edges(frame, T)
         decision = safety.judge(self.drone_id, self.battery_frac, self.returning)
@@ -251,6 +262,7 @@ class DronePilot:
             z = float(np.median(self.roof_votes[-n:]))
             self._trim(roof_z=z)
             self.trimmed_roof = True
+            self.roof_z_m = z
             self.runner.events.emit(frame.t_s, self.drone_id, "roof_detected",
                                     f"roof line at z={z:.2f} m (rough bound {rough.max[2]:.2f} m): path trimmed",
                                     z_m=z, rough_z_m=float(rough.max[2]))
@@ -291,6 +303,14 @@ class MissionRunner:
         self.row_step_m = float(_param(params, "H_m", 1.0))
         self.rough_bounds: Box3 = mission.building
         self.ground_z_m = float(mission.building.min[2])
+        self.roof_clearance_m = 0.15
+        """Points less than this below the roof line are not taken as the wall (parapet, roof edge), metres."""
+        self.rough_roof_z_m = float(mission.building.max[2])
+        """The planner's (rough) roof height, metres."""
+        reach_m = self.distance_m + self.config.follower.max_distance_correction_m + 1.0
+        self.wall_config = WallDistanceConfig(max_depth_m=reach_m)
+        """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
+        corner the view holds only background, which must not read as a far wall."""
         volumes = {p.id: _flight_volume(p.subarea, mission.building, self.distance_m) for p in mission.drones}
         self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
@@ -303,10 +323,14 @@ class MissionRunner:
             return
         self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
 
-    def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None) -> float | None:
-        """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map."""
-        from swarmscan.perception.wall_distance import estimate_wall_distance
+    def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None,
+                      roof_z_m: float | None = None) -> float | None:
+        """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map.
 
+        Only points between the ground and the roof line (``roof_z_m``: detected, else the rough bound) can
+        be the wall: on the top rows the camera sees mostly the roof behind the wall's edge, which would
+        otherwise read as a far wall and pull the drone in.
+        """
         pts = getattr(estimate, "visible_points_world", None)
         if (pts is None or len(pts) < 10) and self.online_map is not None:
             c = T_world_cam.t
@@ -316,9 +340,13 @@ class MissionRunner:
             return None
         pts = np.asarray(pts)
         pts = pts[pts[:, 2] > self.ground_z_m + 0.3]  # the ground in front of the wall is not the wall
-        wd = estimate_wall_distance(pts, T_world_cam, intrinsics)
+        if roof_z_m is not None:
+            pts = pts[pts[:, 2] < roof_z_m - self.roof_clearance_m]
+        wd = estimate_wall_distance(pts, T_world_cam, intrinsics, self.wall_config)
+        if not wd.ok or (np.all(np.isfinite(wd.normal_world)) and abs(wd.normal_world[2]) > 0.7):
+            return None  # no estimate, or the surface ahead is horizontal (roof, ground): not a wall
         # the nearest surface holding a fair share of the view: a balcony ahead shortens it (back off)
-        return wd.distance_m if wd.ok else None
+        return wd.distance_m
 
     def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
         """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""
@@ -358,6 +386,20 @@ class MissionRunner:
         self.events.emit(mission_t, "", "mission_end", f"all drones landed after {mission_t:.1f} s "
                          f"(wall {wall:.1f} s, real-time factor {mission_t / max(wall, 1e-9):.2f})")
         return MissionResult({lg.drone_id: lg for lg in logs}, self.events, wall, mission_t)
+
+
+def _timed_update(localizer: Localizer, frame: CameraFrame, telemetry: list[Telemetry]):
+    """One localizer update and the CPU time it took in its thread, seconds.
+
+    OpenCV's RANSAC draws from a per-thread generator: seeding it from the frame makes a run repeatable
+    whichever worker thread serves which drone.
+    """
+    import cv2
+
+    cv2.setRNGSeed(int(frame.seq) * 7919 + sum(map(ord, frame.drone_id)))
+    t0 = time.thread_time()
+    est = localizer.update(frame, telemetry)
+    return est, time.thread_time() - t0
 
 
 def _param(params, name: str, default):

@@ -57,7 +57,8 @@ class FlightSummary:
     captures_taken: int
     captures_planned: int
     finished: bool
-    vo_fps: float
+    localizer_fps_per_core: float
+    """Frames the localizer processes per CPU-second (one core)."""
 
 
 def plan_for_scenario(scenario, building_box):
