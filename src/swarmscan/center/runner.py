@@ -202,6 +202,10 @@ class DronePilot:
             self.log.returned_early = decision.reason
             ev.emit(frame.t_s, self.drone_id, "battery_return", f"returning to start: {decision.reason}")
             self.follower.jump_to_segment("return")
+        if self._over_landing_point(p):
+            self.follower.index = len(self.follower.positions)  # the plan is done; land() follows
+            await self.drone.send_velocity_flu(np.zeros(3), 0.0)
+            return True
         cmd, reached = self.follower.update(p, body_yaw)
         for i in reached:
             if self.follower.capture[i]:
@@ -224,6 +228,19 @@ class DronePilot:
         await self.drone.set_gimbal_pitch(cmd.gimbal_pitch_rad)
         await self.drone.send_velocity_flu(cmd.v_flu_mps, cmd.yaw_rate_radps)
         return False
+
+    def _over_landing_point(self, p_world_est: np.ndarray) -> bool:
+        """On the final descent, above the landing point on the ground: the autopilot's own landing takes
+        over (it senses the ground). A set-point at ground height would press a drone whose height estimate
+        is a little high into the ground, waiting to reach it."""
+        f = self.follower
+        last = len(f.positions) - 1
+        if f.index != last or f.segments[last] != "return":
+            return False
+        target = f.positions[last]
+        if target[2] > self.runner.ground_z_m + 0.5:
+            return False
+        return float(np.linalg.norm(np.asarray(p_world_est)[:2] - target[:2])) < max(f.cfg.reach_tolerance_m, 0.5)
 
     def _edges(self, frame: CameraFrame, T: Pose) -> None:
         """Vote on the building's corner and roof line; trim the path once enough votes agree."""
