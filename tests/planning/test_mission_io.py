@@ -141,7 +141,7 @@ def test_waypoint_pose_faces_the_facade_and_position_at_interpolates():
     d = m.drones[0]
     front = next(w for w in d.waypoints if w.segment == "front")
     back = next(w for w in d.waypoints if w.segment == "back")
-    roof = next(w for w in d.waypoints if w.segment == "roof" and w.capture)
+    roof = next(w for w in d.waypoints if w.segment == "roof" and w.capture and not w.bridge)
     assert np.allclose(front.T_world_cam.R[:, 2], [0, 1, 0], atol=1e-12)  # optical axis towards the front wall
     assert np.allclose(back.T_world_cam.R[:, 2], [0, -1, 0], atol=1e-12)
     assert np.allclose(roof.T_world_cam.R[:, 2], [0, 0, -1], atol=1e-12)  # nadir

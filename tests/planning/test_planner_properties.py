@@ -10,6 +10,7 @@ import itertools
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -38,8 +39,10 @@ def requests(draw, split=False):
                        split_by_battery=split)
 
 
-def _captures(mission, segment):
-    return [w for d in mission.drones for w in d.waypoints if w.capture and w.segment == segment]
+def _captures(mission, segment, bridges: bool = False):
+    """Capture waypoints of a segment (the bridge captures over the roof edges only when asked)."""
+    return [w for d in mission.drones for w in d.waypoints
+            if w.capture and w.segment == segment and (bridges or not w.bridge)]
 
 
 def _visible(camera, wp, points):
@@ -83,7 +86,7 @@ def test_facade_waypoints_keep_distance_d_and_rows_are_h_apart(req):
             elif w.segment == "back":
                 assert abs(w.position[1] - (b.max[1] + D)) < 1e-9
                 assert abs(w.yaw_deg + 90.0) < 1e-9 and w.pitch_deg == 0.0
-            elif w.segment == "roof" and w.capture:
+            elif w.segment == "roof" and w.capture and not w.bridge:
                 assert abs(w.position[2] - (b.max[2] + D)) < 1e-9 and w.pitch_deg == req.roof_pitch_deg
         for side in ("front", "back"):
             zs = np.unique(np.round([w.position[2] for w in d.waypoints if w.capture and w.segment == side], 9))
@@ -177,7 +180,8 @@ def test_battery_split_sorties_fit_and_capture_the_same_points(req):
             seg_len = np.sum(np.linalg.norm(np.diff([w.position for w in wps], axis=0), axis=1))
             assert seg_len == np.float64(d.sortie_lengths_m[s]) or abs(seg_len - d.sortie_lengths_m[s]) < 1e-6
         key = sorted((w.segment, *np.round(w.position, 6)) for w in d.waypoints if w.capture)
-        key_whole = sorted((w.segment, *np.round(w.position, 6)) for w in dw.waypoints if w.capture)
+        key_whole = sorted((w.segment, *np.round(w.position, 6)) for w in dw.waypoints if w.capture and
+                           (not w.bridge or d.n_sorties == 1))  # battery sorties fly no bridges
         assert set(key) == set(key_whole)
 
 
@@ -209,3 +213,21 @@ def test_oblique_roof_camera_still_covers_the_roof():
             seen |= _visible(m.camera, w, roof)
         assert seen.all(), f"R = {R}: {(~seen).sum()} roof points unseen"
         assert m.deconfliction["min_distance_to_building_m"] == pytest.approx(8.0)
+
+
+def test_bridge_captures_turn_the_view_over_both_roof_edges():
+    b = Box3.from_size((30.0, 20.0, 15.0))
+    D = 5.0
+    m = plan_mission(PlanRequest(b, 2, 1.0, D, overlap=0.4, resource_m=1e6, gap_m=2.0))
+    for d in m.drones:
+        br = [w for w in d.waypoints if w.bridge]
+        assert [w.pitch_deg for w in br] == [-30.0, -60.0, -60.0, -30.0]
+        assert all(w.capture and w.segment == "roof" and abs(w.position[2] - (b.max[2] + D)) < 1e-9 for w in br)
+        assert [w.yaw_deg for w in br] == [90.0, 90.0, -90.0, -90.0]  # towards the front, then the back facade
+        assert br[0].position[1] == pytest.approx(b.min[1] - D) and br[-1].position[1] == pytest.approx(b.max[1] + D)
+        order = [w.segment for w in d.waypoints]
+        i_roof = [i for i, w in enumerate(d.waypoints) if w.segment == "roof" and w.capture and not w.bridge]
+        i_br = [d.waypoints.index(w) for w in br]
+        assert i_br[1] < i_roof[0] and i_br[2] > i_roof[-1] and order.index("back") > i_br[3]
+    none = plan_mission(PlanRequest(b, 2, 1.0, D, overlap=0.4, resource_m=1e6, gap_m=2.0, bridge_captures=False))
+    assert not any(w.bridge for d in none.drones for w in d.waypoints)

@@ -49,6 +49,8 @@ class Waypoint:
     """Take an image here."""
     sortie: int = 0
     """Battery sortie index (0 when the whole plan is one flight)."""
+    bridge: bool = False
+    """A capture at an intermediate gimbal pitch over a roof edge: it links facade and roof images."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(3))
@@ -61,7 +63,8 @@ class Waypoint:
     def to_dict(self) -> dict:
         return {"t": round(float(self.t), 4), "position": [round(float(v), 4) for v in self.position],
                 "yaw_deg": round(float(self.yaw_deg), 4), "pitch_deg": round(float(self.pitch_deg), 4),
-                "segment": self.segment, "capture": bool(self.capture), "sortie": int(self.sortie)}
+                "segment": self.segment, "capture": bool(self.capture), "sortie": int(self.sortie),
+                "bridge": bool(self.bridge)}
 
     @staticmethod
     def from_dict(d: dict) -> Waypoint:
@@ -69,7 +72,8 @@ class Waypoint:
         if seg not in SEGMENTS:
             raise InputDataError(f"waypoint segment '{seg}' unknown (expected one of {', '.join(SEGMENTS)})")
         return Waypoint(float(d["t"]), np.asarray(d["position"], float), float(d["yaw_deg"]),
-                        float(d["pitch_deg"]), seg, bool(d["capture"]), int(d.get("sortie", 0)))
+                        float(d["pitch_deg"]), seg, bool(d["capture"]), int(d.get("sortie", 0)),
+                        bool(d.get("bridge", False)))
 
 
 @dataclass(frozen=True)

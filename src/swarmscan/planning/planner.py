@@ -83,6 +83,9 @@ class PlanRequest:
     """A: camera yaw to the facade normal (0 looks straight at the wall; footprints assume 0)."""
     roof_pitch_deg: float = -90.0
     """R: camera pitch over the roof (-90 nadir, the default: even footprint on a flat roof)."""
+    bridge_captures: bool = True
+    """Captures at -30 and -60 degrees over the roof edges so photogrammetry joins facades and roof into one
+    model (not in the paper; battery sorties have none)."""
     battery_swap_s: float = 60.0
     """Ground time between two sorties of a drone (battery mode)."""
 
@@ -172,7 +175,7 @@ def scan_geometry(req: PlanRequest, camera: CameraIntrinsics) -> ScanGeometry:
     o_h = req.overlap if req.overlap_horizontal is None else req.overlap_horizontal
     lowest = min(req.takeoff_height_m, b / 2.0)
     return ScanGeometry(req.distance_m, (a, b), roof_fp, offset, req.overlap, o_h, req.yaw_offset_deg,
-                        req.roof_pitch_deg, lowest)
+                        req.roof_pitch_deg, lowest, (-30.0, -60.0) if req.bridge_captures else ())
 
 
 def _check_gap_coverage(req: PlanRequest, geo: ScanGeometry) -> None:
@@ -204,7 +207,7 @@ def _timed(points: list[RawPoint], speed_mps: float, t0_s: float, sortie: int) -
     for p in points:
         if prev is not None:
             t += float(np.linalg.norm(p.position - prev)) / speed_mps
-        out.append(Waypoint(t, p.position, p.yaw_deg, p.pitch_deg, p.segment, p.capture, sortie))
+        out.append(Waypoint(t, p.position, p.yaw_deg, p.pitch_deg, p.segment, p.capture, sortie, p.bridge))
         prev = p.position
     return out
 

@@ -37,6 +37,7 @@ class RawPoint(NamedTuple):
     pitch_deg: float
     segment: str
     capture: bool
+    bridge: bool = False
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,9 @@ class ScanGeometry:
     """R: camera pitch over the roof."""
     takeoff_height_m: float = 2.0
     """Height above the building's base of the lowest facade row."""
+    bridge_pitches_deg: tuple[float, ...] = (-30.0, -60.0)
+    """Gimbal pitches of the bridge captures where the view turns from the front facade to the roof (and,
+    reversed, from the roof to the back facade); empty: none, as in the paper."""
 
     @property
     def H_max_m(self) -> float:
@@ -252,17 +256,45 @@ def join(parts: list[list[RawPoint]], grid: ScanGrid, x_range: tuple[float, floa
     return out
 
 
+def bridge_points(grid: ScanGrid, x_m: float, side: str) -> list[RawPoint]:
+    """Captures at intermediate pitches over the roof edge of facade ``side``, in flight order.
+
+    The paper's plan has no image that sees two of front, roof and back: photogrammetry then splits the
+    flight into three models, each placed by the drones' drifting poses alone. Views turned by about 30
+    degrees at a time chain the facade's top rows to the roof's first row, so SfM joins them. The points
+    lie at the roof snake's height (D above the roof), from D in front of the facade to D/2 in front, so
+    the gimbal has the way between two of them to turn.
+    """
+    pitches = list(grid.geometry.bridge_pitches_deg)
+    if not pitches:
+        return []
+    D = grid.geometry.distance_m
+    if side == "front":
+        y0, towards, yaw = grid.y_front_m, 1.0, 90.0 + grid.geometry.yaw_offset_deg
+    else:
+        y0, towards, yaw = grid.y_back_m, -1.0, -90.0 + grid.geometry.yaw_offset_deg
+        pitches = pitches[::-1]
+    ys = y0 + towards * np.linspace(0.0, 0.5 * D, len(pitches)) if len(pitches) > 1 else np.array([y0])
+    if side == "back":
+        ys = ys[::-1]  # coming off the roof: nearest the facade first
+    return [RawPoint(np.array([x_m, y, grid.z_roof_m]), yaw, float(pitch), "roof", True, True)
+            for y, pitch in zip(ys, pitches, strict=True)]
+
+
 def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
                   z_transit_m: float) -> list[RawPoint]:
-    """The paper's full snake: take off, front bottom->top, roof front->back, back top->bottom, return."""
+    """The paper's full snake: take off, front bottom->top, roof front->back, back top->bottom, return;
+    with bridge captures over the roof edges (:func:`bridge_points`)."""
     n_rows = len(grid.zs)
     front = facade_rows(grid, "front", list(range(n_rows)), left_first=True)
     right_end = front[-1].position[0] > front[0].position[0]
     roof = roof_rows(grid, list(range(len(grid.ys_roof))), left_first=not right_end)
     roof_right_end = roof[-1].position[0] > roof[0].position[0]
     back = facade_rows(grid, "back", list(range(n_rows))[::-1], left_first=not roof_right_end)
+    up = bridge_points(grid, float(front[-1].position[0]), "front")
+    down = bridge_points(grid, float(roof[-1].position[0]), "back")
     start = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "takeoff", False)]
     end = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "return", False)]
-    pts = join([start, front, roof, back, end], grid, x_range, z_transit_m,
-               ["takeoff", "takeoff", "roof", "back", "return"])
+    pts = join([start, front, up, roof, down, back, end], grid, x_range, z_transit_m,
+               ["takeoff", "takeoff", "roof", "roof", "roof", "back", "return"])
     return pts
