@@ -34,8 +34,12 @@ def test_wall_distance_on_the_uneven_facade(snake_sequence, localized):
         wd = estimate_wall_distance(e.visible_points_world, e.T_world_cam, seq.intrinsics)
         assert wd.ok, k
         px = np.round(e.visible_points_px).astype(int)
-        central = (np.abs(px[:, 0] - seq.intrinsics.cx) <= 160) & (np.abs(px[:, 1] - seq.intrinsics.cy) <= 120)
-        z_est = e.T_world_cam.inverse().apply(e.visible_points_world[central])[:, 2]
+        # the central window as the estimator sees it: the landmarks projected by the estimated pose
+        p_cam = e.T_world_cam.inverse().apply(e.visible_points_world)
+        uv, _ = seq.intrinsics.project(p_cam)
+        central = (p_cam[:, 2] > 0.1) & (np.abs(uv[:, 0] - seq.intrinsics.cx) <= 160) \
+            & (np.abs(uv[:, 1] - seq.intrinsics.cy) <= 120)
+        z_est = p_cam[central, 2]
         z_true = seq.depth_true[k][px[central, 1], px[central, 0]]
         chosen = nearest_surface(z_est)
         assert abs(np.median(z_est[chosen]) - wd.distance_m) < 0.02  # same points, up to the window edge

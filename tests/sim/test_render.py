@@ -196,3 +196,28 @@ def test_sun_shadows_agree_between_gl_and_the_oracle():
     assert np.mean(shadow_gl[ground] == shadow_rc[ground]) > 0.97
     # Shadowed ground keeps the ambient share only: 0.55 / (0.55 + 0.55 sin(50 deg)) = 0.566.
     assert np.median(ratio_rc[shadow_rc & ground]) == pytest.approx(0.566, abs=0.03)
+
+
+def test_a_nadir_camera_just_inside_a_walls_plane_renders(tmp_path):
+    """This pose (a drone over the roof edge, 3 cm inside the right wall's plane) hung llvmpipe's anisotropic
+    sampler for good; the default renderer must return. Run in a child process so a hang fails fast."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import numpy as np
+        from swarmscan.geometry import Pose
+        from swarmscan.sim.render import make_renderer
+        from swarmscan.sim.scenario import load_scenario
+        from swarmscan.sim.world import build_world
+        sc = load_scenario("small")
+        r = make_renderer(build_world(sc.world_config()), "auto")
+        R = np.array([[1.0, 0.00716, 0.0], [0.00716, -1.0, 0.00143], [0.0, -0.00143, -1.0]])
+        R = np.linalg.qr(R)[0] * np.sign(np.diag(np.linalg.qr(R)[1]))
+        out = r.render(Pose(R, np.array([11.9694, 1.0697, 10.5905])), sc.camera)
+        assert out.rgb.std() > 1.0
+        print("ok")
+    """)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr[-2000:]

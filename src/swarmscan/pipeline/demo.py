@@ -33,9 +33,14 @@ def run_demo(scenario, out_dir: Path, options: SimulationOptions | None = None, 
     report = write_report(out_dir)
     lines = [f"Scenario '{scenario.name}' -> {out_dir}", "", table1(flight), ""]
     rec = result.get("reconstruction", result) if isinstance(result, dict) else {}
-    for key in ("registered_fraction", "accuracy_median_m", "completeness_5cm", "fscore_5cm"):
-        if key in rec:
-            lines.append(f"{key}: {rec[key]}")
+    if "registered_fraction" in rec:
+        lines.append(f"registered images: {rec['registered']}/{rec['images']}")
+    for label in ("dense", "dense_aligned"):
+        m = rec.get(label)
+        if isinstance(m, dict) and "accuracy_median_m" in m:
+            frame = "mission frame" if label == "dense" else "after a similarity to the truth"
+            lines.append(f"model ({frame}): accuracy median {m['accuracy_median_m'] * 100:.1f} cm, "
+                         f"completeness {m['completeness_5cm']:.0%} and F-score {m['fscore_5cm']:.2f} at 5 cm")
     lines.append(f"reconstruction: {recon.get('status', 'done') if isinstance(recon, dict) else 'done'}")
     lines.append(f"report: {report}")
     return "\n".join(lines)

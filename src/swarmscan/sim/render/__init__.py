@@ -19,11 +19,13 @@ BACKENDS = ("auto", "gl", "raycast")
 __all__ = ["BACKENDS", "RenderResult", "Renderer", "make_renderer"]
 
 
-def make_renderer(world, backend: str = "auto", anisotropy: float = 16.0) -> Renderer:
+def make_renderer(world, backend: str = "auto", anisotropy: float = 1.0) -> Renderer:
     """A renderer for ``world``: ``gl`` (moderngl EGL), ``raycast`` (trimesh + embree), ``auto`` (GL, else ray cast).
 
-    ``anisotropy`` (GL only): 16 keeps grazing views sharp (about twice the corners of plain trilinear
-    filtering there); 1 renders roughly twice as fast on llvmpipe.
+    ``anisotropy`` (GL only): 1 (trilinear, the default) is roughly twice as fast on llvmpipe; 16 keeps
+    grazing views sharper (about twice the corners there) but llvmpipe's anisotropic sampler can hang
+    for good on a nearly edge-on face (seen here: a nadir camera 3 cm inside a wall's plane, at any
+    setting from 2 to 16), so it is only for stills.
     """
     if backend not in BACKENDS:
         raise RenderError(f"unknown renderer backend '{backend}' (choose from {', '.join(BACKENDS)})")

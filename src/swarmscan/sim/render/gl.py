@@ -1,8 +1,9 @@
 """OpenGL renderer: moderngl on a standalone EGL context (Mesa llvmpipe works, no GPU or display needed).
 
 Exact pinhole projection from the intrinsics (principal point included), an exact float z-depth pass
-written by the fragment shader (perspective-correct interpolation of camera-frame z), mipmapped and
-anisotropically filtered textures (without mipmaps bricks alias into moire and false corners), a sky
+written by the fragment shader (perspective-correct interpolation of camera-frame z), mipmapped,
+trilinearly filtered textures (without mipmaps bricks alias into moire and false corners; anisotropic
+filtering is an option, see :func:`make_renderer` for why not the default), a sky
 gradient and one directional light. The context, the textures and the per-size framebuffers are made
 once and kept, so one instance serves many drones and cameras rendering one after another.
 """
@@ -168,7 +169,7 @@ class GLRenderer:
 
     name = "gl"
 
-    def __init__(self, world, ctx=None, anisotropy: float = 16.0, mipmaps: bool = True) -> None:
+    def __init__(self, world, ctx=None, anisotropy: float = 1.0, mipmaps: bool = True) -> None:
         """``mipmaps=False`` (nearest texel, no anisotropy) exists only to show what aliasing does."""
 
         t0 = time.perf_counter()
