@@ -125,8 +125,8 @@ class DronePilot:
         self.trimmed_roof = False
         self.returning = False
         self.latest = None
-        self.roof_z_m: float | None = None
-        """The roof line as far as this drone knows: detected, else (None) the rough bound."""
+        self.roof_z_m = runner.rough_roof_z_m
+        """The roof line as far as this drone knows: the rough bound until the roof line is detected, metres."""
 
     @property
     def drone_id(self) -> str:
@@ -188,8 +188,7 @@ class DronePilot:
         safety = self.runner.safety
         safety.update_position(self.drone_id, p)
         if cfg.keep_distance and self.follower.segment in ("front", "back"):
-            roof_z = self.roof_z_m if self.roof_z_m is not None else self.runner.rough_roof_z_m
-            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=roof_z)
+            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m)
             if d is not None:
                 self.follower.observe_wall_distance(d, self.runner.distance_m, p)
                 log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,

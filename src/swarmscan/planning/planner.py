@@ -23,6 +23,7 @@ from swarmscan.planning.deconfliction import check_plans
 from swarmscan.planning.division import airspace_of, divide_building
 from swarmscan.planning.mission import DronePlan, Mission, PlanParameters, Waypoint
 from swarmscan.planning.trajectory import (
+    BRIDGE_PITCHES_DEG,
     RawPoint,
     ScanGeometry,
     make_grid,
@@ -175,7 +176,7 @@ def scan_geometry(req: PlanRequest, camera: CameraIntrinsics) -> ScanGeometry:
     o_h = req.overlap if req.overlap_horizontal is None else req.overlap_horizontal
     lowest = min(req.takeoff_height_m, b / 2.0)
     return ScanGeometry(req.distance_m, (a, b), roof_fp, offset, req.overlap, o_h, req.yaw_offset_deg,
-                        req.roof_pitch_deg, lowest, (-30.0, -60.0) if req.bridge_captures else ())
+                        req.roof_pitch_deg, lowest, BRIDGE_PITCHES_DEG if req.bridge_captures else ())
 
 
 def _check_gap_coverage(req: PlanRequest, geo: ScanGeometry) -> None:

@@ -29,6 +29,10 @@ from swarmscan.geometry import Box3, R_world_cam_from_yaw_pitch
 _EPS = 1e-6
 
 
+BRIDGE_PITCHES_DEG = (-30.0, -60.0)
+"""Gimbal pitches of the bridge captures over a roof edge, facade side first (views ~30 degrees apart)."""
+
+
 class RawPoint(NamedTuple):
     """A waypoint before timing: position (3,), camera yaw/pitch in degrees, segment label, capture flag."""
 
@@ -62,7 +66,7 @@ class ScanGeometry:
     """R: camera pitch over the roof."""
     takeoff_height_m: float = 2.0
     """Height above the building's base of the lowest facade row."""
-    bridge_pitches_deg: tuple[float, ...] = (-30.0, -60.0)
+    bridge_pitches_deg: tuple[float, ...] = BRIDGE_PITCHES_DEG
     """Gimbal pitches of the bridge captures where the view turns from the front facade to the roof (and,
     reversed, from the roof to the back facade); empty: none, as in the paper."""
 
@@ -268,17 +272,14 @@ def bridge_points(grid: ScanGrid, x_m: float, side: str) -> list[RawPoint]:
     pitches = list(grid.geometry.bridge_pitches_deg)
     if not pitches:
         return []
-    D = grid.geometry.distance_m
     if side == "front":
         y0, towards, yaw = grid.y_front_m, 1.0, 90.0 + grid.geometry.yaw_offset_deg
     else:
         y0, towards, yaw = grid.y_back_m, -1.0, -90.0 + grid.geometry.yaw_offset_deg
-        pitches = pitches[::-1]
-    ys = y0 + towards * np.linspace(0.0, 0.5 * D, len(pitches)) if len(pitches) > 1 else np.array([y0])
-    if side == "back":
-        ys = ys[::-1]  # coming off the roof: nearest the facade first
-    return [RawPoint(np.array([x_m, y, grid.z_roof_m]), yaw, float(pitch), "roof", True, True)
-            for y, pitch in zip(ys, pitches, strict=True)]
+    ys = y0 + towards * np.linspace(0.0, 0.5 * grid.geometry.distance_m, len(pitches))
+    pts = [RawPoint(np.array([x_m, y, grid.z_roof_m]), yaw, float(pitch), "roof", True, True)
+           for y, pitch in zip(ys, pitches, strict=True)]
+    return pts if side == "front" else pts[::-1]  # coming off the roof onto the back: the steepest view first
 
 
 def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
