@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from swarmscan.center.runner import CenterConfig
+from swarmscan.evaluation.trajectory import run_segment_errors
 from swarmscan.pipeline.simulate import SimulationOptions, run_simulation, table1
 from swarmscan.sim.scenario import load_scenario
 
@@ -41,6 +42,9 @@ def main() -> None:
     wall = time.perf_counter() - t0
     print(f"scenario {scenario.name}: {scenario.mission.n_drones} drones, run folder {out}")
     print(table1(flight))
+    print("mean / max position error per flight segment (stored frames), m:")
+    for drone, by_seg in run_segment_errors(out).items():
+        print(f"  {drone}: " + ", ".join(f"{seg} {st['mae_m']:.2f} / {st['max_m']:.2f}" for seg, st in by_seg.items()))
     vo = {d: round(s["localizer_fps_per_core"], 1) for d, s in flight["drones"].items()}
     print(f"mission {flight['mission_time_s']:.1f} s simulated in {wall:.1f} s wall "
           f"(real-time factor {flight['real_time_factor']:.2f}); localizer frames per CPU-second: {vo}")

@@ -50,6 +50,11 @@ def test_errors_of_a_known_offset_and_alignment():
     assert e["mae_m"] == pytest.approx(0.5) and e["std_m"] == pytest.approx(0.0, abs=1e-9)
     assert e["max_m"] == pytest.approx(0.5) and e["ate_rmse_m"] == pytest.approx(0.5)
     assert trajectory_errors((t, est), (t, gt), align="se3")["mae_m"] < 1e-6
+    # a start offset (the drone placed 0.5 m off the planned start) is removed by origin alignment, drift is not
+    drift = [Pose(p.R, p.t + off + [0.01 * k, 0.0, 0.0]) for k, p in enumerate(gt)]
+    o = trajectory_errors((t, drift), (t, gt), align="origin")
+    assert o["errors_m"][0] == pytest.approx(0.0, abs=1e-9)
+    assert o["max_m"] == pytest.approx(0.01 * (len(t) - 1))
 
 
 def test_sim3_alignment_recovers_scale():
@@ -75,3 +80,24 @@ def test_run_folder_per_drone(tmp_path):
     res = run_trajectory_errors(tmp_path)
     assert sorted(res) == ["d0", "d1"]
     assert res["d0"]["mae_m"] == pytest.approx(0.1) and res["d1"]["mae_m"] == pytest.approx(0.2)
+
+
+def test_segment_errors_join_the_center_store_with_the_truth(tmp_path):
+    import sqlite3
+
+    from swarmscan.evaluation.trajectory import run_segment_errors
+
+    with sqlite3.connect(tmp_path / "frames.sqlite") as a:
+        a.execute("CREATE TABLE frames (drone_id TEXT, seq INTEGER, segment TEXT, tx REAL, ty REAL, tz REAL)")
+        a.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?)",
+                      [("d0", 0, "front", 0.1, 0, 0), ("d0", 1, "roof", 0, 0.3, 0), ("d0", 2, "roof", 0, 0.5, 0),
+                       ("d0", 3, "back", None, None, None), ("d1", 0, "front", 0, 0, 0)])
+    with sqlite3.connect(tmp_path / "truth.sqlite") as b:
+        b.execute("CREATE TABLE frame_truth (drone_id TEXT, seq INTEGER, tx REAL, ty REAL, tz REAL)")
+        b.executemany("INSERT INTO frame_truth VALUES (?, ?, ?, ?, ?)",
+                      [("d0", k, 0, 0, 0) for k in range(4)] + [("d1", 0, 0, 0, 0.2)])
+    res = run_segment_errors(tmp_path)
+    assert sorted(res) == ["d0", "d1"] and sorted(res["d0"]) == ["front", "roof"]
+    assert res["d0"]["roof"]["mae_m"] == pytest.approx(0.4) and res["d0"]["roof"]["max_m"] == pytest.approx(0.5)
+    assert res["d1"]["front"]["mae_m"] == pytest.approx(0.2)
+    assert run_segment_errors(tmp_path / "nothing") == {}

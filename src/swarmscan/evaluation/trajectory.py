@@ -3,7 +3,10 @@
 ``write_tum(path, t_s, poses)`` and ``trajectory_errors(est, gt)`` are the two calls other parts need;
 ``run_trajectory_errors(run)`` evaluates every drone of a run folder. Errors are camera/drone position
 errors after associating the two trajectories by time stamp and an optional alignment: ``none`` (the
-estimate is judged in the mission frame, as the drones used it), ``se3`` or ``sim3`` (Umeyama).
+estimate is judged in the mission frame, as the drones used it), ``origin`` (the estimate shifted so that its
+first position is the true one: this removes the hand-placement error of the start — the drone is told the
+planned start, and nothing on board can observe where it was really put — and leaves the drift), ``se3`` or
+``sim3`` (Umeyama).
 """
 
 from __future__ import annotations
@@ -139,7 +142,8 @@ def trajectory_errors(est, gt, align: str = "none", max_dt_s: float = 0.02) -> d
 
     Args:
         est, gt: a :class:`Trajectory`, a TUM file path, or a tuple ``(t_s (N,), poses)``.
-        align: ``none``, ``se3`` or ``sim3`` (estimate aligned to truth before measuring).
+        align: ``none``, ``origin`` (first positions made equal), ``se3`` or ``sim3`` (estimate aligned to
+            truth before measuring).
         max_dt_s: time stamps closer than this are associated.
 
     Returns:
@@ -154,8 +158,10 @@ def trajectory_errors(est, gt, align: str = "none", max_dt_s: float = 0.02) -> d
     if align in ("se3", "sim3"):
         if len(ia) >= 3:
             s, R, t = umeyama(pe, pg, with_scale=align == "sim3")
+    elif align == "origin":
+        t = pg[0] - pe[0]
     elif align != "none":
-        raise ValueError(f"align must be none, se3 or sim3, not {align!r}")
+        raise ValueError(f"align must be none, origin, se3 or sim3, not {align!r}")
     pe_al = s * pe @ R.T + t
     err = np.linalg.norm(pe_al - pg, axis=1)
     rot = []
@@ -185,3 +191,31 @@ def run_trajectory_errors(run_root: Path, align: str = "none") -> dict[str, dict
             except InputDataError as exc:
                 log.warning("trajectory of %s not evaluated: %s", drone, exc)
     return out
+
+
+def run_segment_errors(run_root: Path) -> dict[str, dict[str, dict]]:
+    """Per drone and flight segment (front, roof, back, ...): position error statistics of the stored frames.
+
+    Joins the center's store (estimated pose and segment of every received frame) with the simulator's truth
+    store by (drone, sequence). Empty when the run folder has no truth (a real flight).
+    """
+    import sqlite3
+
+    from swarmscan.run_folder import RunFolder
+
+    rf = RunFolder(Path(run_root))
+    frames, truth = rf.root / "frames.sqlite", rf.root / "truth.sqlite"
+    if not frames.exists() or not truth.exists():
+        return {}
+    with sqlite3.connect(f"file:{frames}?mode=ro", uri=True) as a, \
+            sqlite3.connect(f"file:{truth}?mode=ro", uri=True) as b:
+        est = {(d, s): (seg, (x, y, z)) for d, s, seg, x, y, z in
+               a.execute("SELECT drone_id, seq, segment, tx, ty, tz FROM frames WHERE tx IS NOT NULL")}
+        gt = {(d, s): (x, y, z) for d, s, x, y, z in b.execute("SELECT drone_id, seq, tx, ty, tz FROM frame_truth")}
+    errs: dict[str, dict[str, list[float]]] = {}
+    for key, (seg, p) in est.items():
+        if key in gt:
+            e = float(np.linalg.norm(np.subtract(p, gt[key])))
+            errs.setdefault(key[0], {}).setdefault(seg or "?", []).append(e)
+    return {d: {seg: position_error_stats(np.array(v)) for seg, v in sorted(by_seg.items())}
+            for d, by_seg in sorted(errs.items())}

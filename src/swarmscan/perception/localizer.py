@@ -3,8 +3,10 @@
 Inputs are only what a drone sends (:class:`CameraFrame`, :class:`Telemetry`), the configuration and the planned,
 hand-placed start pose. How the pieces combine:
 
-* **Rotation** — the IMU attitude (yaw drifts: a bias is estimated online) and the gimbal pitch give a
-  prediction; whenever the camera sees enough landmarks, PnP gives the rotation and re-estimates the yaw bias.
+* **Rotation** — the IMU attitude and the gimbal pitch give a prediction; the IMU's yaw is off by the drone's
+  placement error and drifts, so its bias and drift rate are estimated (:mod:`swarmscan.perception.heading`),
+  observed absolutely whenever a wall is in view (walls are parallel to the mission frame's axes) and weakly by
+  PnP; whenever the camera sees enough landmarks, PnP gives the fast part of the rotation.
 * **Translation** — the paper's constant-velocity Kalman filter (section 3.2) integrates the optical-flow
   velocity rotated to world and observes the barometric height; the metric position from PnP against the
   landmarks is fused in as a position observation (gated).
@@ -28,6 +30,7 @@ from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, InputDataError
 from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch
 from swarmscan.perception.features import to_gray
+from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
 from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
@@ -63,8 +66,8 @@ class LocalizerConfig:
     bootstrap_baseline_m: float = 0.8
     """The first landmarks are triangulated once the drone has moved this far from its start (the map's
     scale comes from the telemetry over this baseline, so longer is better), metres."""
-    yaw_bias_gain: float = 0.005
-    """Per-PnP low-pass gain of the IMU yaw-bias estimate."""
+    heading: HeadingConfig = field(default_factory=HeadingConfig)
+    """IMU yaw bias and drift rate, and the wall fixes that observe them."""
     min_parallax_rad: float = np.radians(1.5)
     """Tracks triangulated with less parallax than this do not become landmarks."""
     max_triangulation_error_px: float = 1.5
@@ -180,7 +183,10 @@ class DroneLocalizer:
         self.landmarks = LandmarkStore(self.config.patch_half_px)
         self.R_world_cam = T_world_cam_start.R.copy()
         self._yaw0 = T_world_cam_start.yaw_pitch_roll()[0]
-        self._yaw_bias: float | None = None  # IMU yaw minus camera yaw, set from the first telemetry
+        self.heading: YawBiasFilter | None = None  # IMU yaw minus camera yaw, set from the first telemetry
+        self._fix_pivot = T_world_cam_start.t.copy()  # where the heading was last fixed on a wall
+        self._fix_t_s = -np.inf  # ... and when: landmarks younger than this were built with the unfixed heading
+        self._pnp_yaw: float | None = None  # map-relative camera yaw of this frame's PnP
         self._height_offset_m: float | None = None  # world z minus reported height
         self._height_rejects = 0
         self._height_init: list[tuple[float, float]] = []
@@ -200,20 +206,19 @@ class DroneLocalizer:
         self._kf_pose: Pose | None = None
         self._boot: tuple[Pose, dict[int, np.ndarray]] | None = None
         self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
-        self._gimbal_pitch = T_world_cam_start.yaw_pitch_roll()[1]
         self.n_frames = 0
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- telemetry -> filter
     def _yaw_est(self, att: np.ndarray) -> float:
-        return _wrap(float(att[2]) - (self._yaw_bias or 0.0))
+        return _wrap(float(att[2]) - (self.heading.bias_rad if self.heading is not None else 0.0))
 
     def _apply_telemetry(self, telemetry: list[Telemetry]) -> None:
         yaws, heights = [], []
         for tm in sorted(telemetry, key=lambda m: m.t_s):
             att = np.asarray(tm.attitude_rpy_rad, float)
-            if self._yaw_bias is None:
-                self._yaw_bias = _wrap(float(att[2]) - self._yaw0)
+            if self.heading is None:
+                self.heading = YawBiasFilter(_wrap(float(att[2]) - self._yaw0), self.config.heading)
                 first_sample = True
             else:
                 first_sample = False
@@ -360,15 +365,69 @@ class DroneLocalizer:
         return R_pnp @ Rotation.from_rotvec(self._rot_corr).as_matrix()
 
     def _learn_yaw_bias(self, R_pnp: np.ndarray) -> None:
-        if self._last_att is None:
+        """The PnP yaw as a weak observation of the IMU bias (it is relative to the drone's own map)."""
+        self._pnp_yaw = None
+        if self._last_att is None or self.heading is None:
             return
         x = R_pnp[:, 0]  # the camera's x axis stays horizontal: its heading gives the yaw at any pitch
         if np.hypot(x[0], x[1]) < 0.5:
             return
-        yaw_cam = float(np.arctan2(x[0], -x[1]))
-        meas = _wrap(self._frame_yaw_imu - yaw_cam)
-        b = self._yaw_bias or 0.0
-        self._yaw_bias = _wrap(b + self.config.yaw_bias_gain * _wrap(meas - b))
+        self._pnp_yaw = float(np.arctan2(x[0], -x[1]))
+        self.heading.update(_wrap(self._frame_yaw_imu - self._pnp_yaw), np.radians(self.config.heading.pnp_yaw_std_deg))
+
+    def _wall_fix(self, wall_points_world: np.ndarray, pitch_rad: float, t_s: float) -> Pose | None:
+        """Heading from the wall in view; the map built since the last fix turns with it.
+
+        The wall's direction in the map against the nearest axis of the mission frame is the map's heading
+        error; the IMU bias filter takes it as an absolute observation. Everything built with the unfixed
+        heading since the previous fix — landmarks, the filter state, the keyframe pose — is turned about
+        where that fix was taken (about the start for the first: a placement error in yaw rotates the
+        whole map about the start point), so PnP on the map agrees with the new heading at once. Returns that
+        world-to-world turn (None without a fix).
+        """
+        hc = self.config.heading
+        if not hc.use_wall_fixes or self.heading is None or self._pnp_yaw is None:
+            return None
+        if abs(pitch_rad) > np.radians(hc.max_view_pitch_deg):
+            return None
+        if t_s - self._fix_t_s < hc.min_fix_interval_s:
+            return None
+        fix = wall_heading_error(wall_points_world, hc)
+        if fix is None:
+            return None
+        true_yaw = _wrap(self._pnp_yaw - fix.error_rad)
+        db = self.heading.update(_wrap(self._frame_yaw_imu - true_yaw), np.radians(hc.wall_fix_std_deg))
+        if db is None:
+            logger.debug("wall fix t=%.1f rejected: map error %.2f deg", t_s, np.degrees(fix.error_rad))
+            return None
+        self.heading.n_wall_fixes += 1
+        turn = -db  # the estimated heading changes by minus the bias change
+        c, s = np.cos(turn), np.sin(turn)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        delta = Pose(Rz, self._fix_pivot - Rz @ self._fix_pivot)
+        n = self.landmarks.n
+        young = np.flatnonzero(self.landmarks.created_s[:n] > self._fix_t_s)
+        if young.size:
+            self.landmarks.xyz[young] = delta.apply(self.landmarks.xyz[young])
+            self.landmarks.view_dir[young] = self.landmarks.view_dir[young] @ Rz.T
+        self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
+        self.kf.x[3:] = Rz @ self.kf.x[3:]
+        self.R_world_cam = Rz @ self.R_world_cam
+        if self._kf_pose is not None:
+            self._kf_pose = delta @ self._kf_pose
+        if self._boot is not None:
+            self._boot = (delta @ self._boot[0], self._boot[1])
+        if abs(turn) > np.radians(0.5):
+            self._scale_hist = []
+        logger.debug("wall fix t=%.1f: map error %.2f deg, turn %.2f deg, bias %.2f deg, rate %.4f deg/s, %d pts",
+                     t_s, np.degrees(fix.error_rad), np.degrees(turn), np.degrees(self.heading.bias_rad),
+                     np.degrees(self.heading.rate_radps), fix.n_inliers)
+        if self.heading.n_wall_fixes == 1 or abs(turn) > np.radians(1.0):
+            logger.info("heading fixed on a wall: turned %.2f deg (map error %.2f deg, %d landmarks over %.1f m)",
+                        np.degrees(turn), np.degrees(fix.error_rad), fix.n_inliers, fix.extent_m)
+        self._fix_pivot = self.kf.x[:3].copy()
+        self._fix_t_s = t_s
+        return delta
 
     def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float) -> None:
         self.R_world_cam = R_wc
@@ -473,6 +532,8 @@ class DroneLocalizer:
         dt_frame = 0.0 if self._t_frame is None else max(0.0, frame.t_s - self._t_frame)
         self._t_frame = frame.t_s
         self._apply_telemetry(telemetry)
+        if self.heading is not None:
+            self.heading.predict(dt_frame)
         if self._t_s is None:
             self._t_s = frame.t_s
         if frame.t_s > self._t_s:
@@ -500,6 +561,10 @@ class DroneLocalizer:
                 c_w = self._translation_given_rotation(R_wc, obj_in, tracks.px[sel[inl]].astype(float), c_w)
                 self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
                 T_vis = Pose(R_wc, c_w)
+                if step.is_keyframe:
+                    turn = self._wall_fix(obj_in, float(frame.gimbal_pitch_rad), frame.t_s)
+                    if turn is not None:
+                        T_vis = turn @ T_vis
                 n_inl = int(np.count_nonzero(inl))
                 status = "map"
                 bad = np.zeros(len(tracks), bool)

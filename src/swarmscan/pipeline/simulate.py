@@ -59,6 +59,10 @@ class FlightSummary:
     finished: bool
     localizer_fps_per_core: float
     """Frames the localizer processes per CPU-second (one core)."""
+    mae_from_start_m: float = float("nan")
+    """MAE after shifting the estimate so it starts at the true start (the placement error removed: drift)."""
+    max_from_start_m: float = float("nan")
+    """Max error, likewise."""
 
 
 def plan_for_scenario(scenario, building_box):
@@ -151,11 +155,14 @@ def _write_flight_outputs(run: RunFolder, mission, result: MissionResult, fleet)
         write_tum(run.trajectory(plan.id, "est"), lg.t_s, lg.T_world_cam_est)
         write_tum(run.trajectory(plan.id, "gt"), t_gt, list(gt_poses.values()))
         err = trajectory_errors((np.asarray(lg.t_s), lg.T_world_cam_est), (t_gt, list(gt_poses.values())))
+        err_origin = trajectory_errors((np.asarray(lg.t_s), lg.T_world_cam_est), (t_gt, list(gt_poses.values())),
+                                       align="origin")
         traj_plot[plan.id] = (lg.positions_est, np.array([p.t for p in gt_poses.values()]), plan.positions)
         summaries.append(FlightSummary(
             plan.id, err["mae_m"], err["std_m"], err["max_m"], err["ate_rmse_m"], truth.path_length_m(plan.id),
             plan.path_length_m, lg.t_s[-1] - lg.t_s[0] if lg.t_s else 0.0, lg.frames_seen, lg.frames_stored,
-            lg.captures_taken, lg.captures_planned, lg.finished, lg.frames_seen / max(lg.vo_time_s, 1e-9)))
+            lg.captures_taken, lg.captures_planned, lg.finished, lg.frames_seen / max(lg.vo_time_s, 1e-9),
+            err_origin["mae_m"], err_origin["max_m"]))
     flight = {
         "drones": {s.drone_id: asdict(s) for s in summaries},
         "min_true_separation_m": float(truth.min_separation_m()),
@@ -181,6 +188,9 @@ def table1(flight: dict) -> str:
     rows = [
         ("MAE of trajectory, m", [f"{ds[d]['mae_m']:.3f} ± {ds[d]['std_m']:.3f}" for d in ids]),
         ("Max error of trajectory, m", [f"{ds[d]['max_m']:.3f}" for d in ids]),
+        ("... from the true start: MAE / max, m",
+         [f"{ds[d].get('mae_from_start_m', float('nan')):.3f} / {ds[d].get('max_from_start_m', float('nan')):.3f}"
+          for d in ids]),
         ("True path length, m", [f"{ds[d]['true_path_m']:.1f}" for d in ids]),
         ("Flight time, s", [f"{ds[d]['flight_time_s']:.1f}" for d in ids]),
         ("Images stored", [str(ds[d]["images_stored"]) for d in ids]),

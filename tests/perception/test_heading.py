@@ -1,0 +1,111 @@
+"""Absolute heading from the walls: the wall-line fit, the IMU bias filter, and the localizer with a misplaced yaw."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from swarmscan.errors import ConfigError
+from swarmscan.geometry import Pose
+from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
+from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+
+
+def _wall_points(rng, angle_deg: float, n: int = 150, length_m: float = 6.0, noise_m: float = 0.02) -> np.ndarray:
+    """Landmarks on a front wall (along x) turned by ``angle_deg`` in the map, with pilasters and ground clutter."""
+    a = math.radians(angle_deg)
+    s = rng.uniform(-length_m / 2, length_m / 2, n)
+    off = rng.normal(0.0, noise_m, n)
+    pil = rng.random(n) < 0.15  # pilaster fronts 30 cm proud of the wall
+    off[pil] -= 0.3
+    xy = np.c_[s * math.cos(a) - off * math.sin(a), s * math.sin(a) + off * math.cos(a)] + [10.0, 0.0]
+    z = rng.uniform(0.0, 4.0, n)
+    ground = np.c_[rng.uniform(7, 13, 30), rng.uniform(-4, -0.5, 30), np.zeros(30)]
+    return np.vstack([np.c_[xy, z], ground])
+
+
+@pytest.mark.parametrize("angle_deg", [-4.0, 0.0, 2.5, 90.0 + 3.0, 180.0 - 1.5])
+def test_wall_heading_error_recovers_the_map_rotation(angle_deg):
+    rng = np.random.default_rng(1)
+    fix = wall_heading_error(_wall_points(rng, angle_deg), HeadingConfig())
+    assert fix is not None
+    expected = (angle_deg + 45.0) % 90.0 - 45.0  # walls are along x or y: the error is modulo 90 degrees
+    assert abs(math.degrees(fix.error_rad) - expected) < 0.15
+    assert fix.extent_m > 4.0 and fix.n_inliers > 100
+
+
+def test_no_wall_fix_from_a_roof_or_from_too_little():
+    rng = np.random.default_rng(2)
+    cfg = HeadingConfig()
+    roof = np.c_[rng.uniform(0, 6, 200), rng.uniform(0, 4, 200), np.full(200, 10.0)]
+    assert wall_heading_error(roof, cfg) is None
+    assert wall_heading_error(_wall_points(rng, 1.0, n=15)[:15], cfg) is None
+    short = _wall_points(rng, 1.0, length_m=1.5)
+    assert wall_heading_error(short, cfg) is None
+    assert wall_heading_error(_wall_points(rng, 20.0), cfg) is None  # no wall of an axis-aligned box
+
+
+def test_bias_filter_learns_offset_and_drift_rate_and_gates_outliers():
+    cfg = HeadingConfig(wall_fix_std_deg=0.5)
+    rng = np.random.default_rng(3)
+    offset, rate = math.radians(3.0), math.radians(0.02)
+    f = YawBiasFilter(0.0, cfg)  # told the planned heading: the 3 degree placement error is unknown
+    for k in range(200):  # one fix a second for 200 s
+        f.predict(1.0)
+        truth = offset + rate * (k + 1)
+        f.update(truth + math.radians(0.5) * rng.standard_normal(), math.radians(0.5))
+    assert abs(math.degrees(f.bias_rad - (offset + rate * 200))) < 0.25
+    assert abs(math.degrees(f.rate_radps - rate)) < 0.005
+    # 100 s without any fix (over the roof): the drift rate carries the bias on
+    f.predict(100.0)
+    assert abs(math.degrees(f.bias_rad - (offset + rate * 300))) < 0.6
+    # a wrong wall (a corner seen at an angle) is gated out ...
+    before = f.bias_rad
+    assert f.update(f.bias_rad + math.radians(10.0), math.radians(0.5)) is None
+    assert f.bias_rad == before
+    assert f.update(f.bias_rad, math.radians(0.5)) is not None  # a good fix: the rejections were not in a row
+    # ... but a filter that is truly wrong (a jump it did not model) gives in after a few rejections
+    jump = f.bias_rad + math.radians(8.0)
+    changes = [f.update(jump, math.radians(0.5)) for _ in range(cfg.reset_after_rejects)]
+    assert changes[:-1] == [None] * (cfg.reset_after_rejects - 1) and changes[-1] is not None
+    assert abs(f.bias_rad - jump) < math.radians(1.0)
+
+
+def test_heading_config_rejects_nonsense():
+    with pytest.raises(ConfigError):
+        HeadingConfig(wall_fix_std_deg=0.0)
+    with pytest.raises(ConfigError):
+        HeadingConfig(min_points=2)
+
+
+def _localize_with_yaw_error(seq, yaw_error_deg: float, use_wall_fixes: bool):
+    """Placed with a yaw error the drone does not know of: its IMU reports the planned heading at start."""
+    off = math.radians(yaw_error_deg)
+    T0 = seq.T_world_cam_true[0]
+    yaw, pitch, _ = T0.yaw_pitch_roll()
+    loc = DroneLocalizer(seq.intrinsics, Pose.from_yaw_pitch(T0.t, yaw + off, pitch),
+                         LocalizerConfig(heading=HeadingConfig(use_wall_fixes=use_wall_fixes)))
+    pos_err, yaw_err = [], []
+    for f, tms, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True):
+        tms = [dataclasses.replace(tm, attitude_rpy_rad=np.asarray(tm.attitude_rpy_rad) + [0.0, 0.0, off])
+               for tm in tms]
+        e = loc.update(f, tms)
+        pos_err.append(float(np.linalg.norm(e.T_world_cam.t - T.t)))
+        yaw_err.append(math.degrees((e.yaw_rad - T.yaw_pitch_roll()[0] + math.pi) % (2 * math.pi) - math.pi))
+    return loc, np.array(pos_err), np.array(yaw_err)
+
+
+def test_wall_fixes_remove_a_placement_yaw_error(snake_sequence):
+    seq = snake_sequence
+    loc, err, yaw_err = _localize_with_yaw_error(seq, 3.0, use_wall_fixes=True)
+    _, err_off, yaw_err_off = _localize_with_yaw_error(seq, 3.0, use_wall_fixes=False)
+    late = slice(len(err) // 4, None)  # after the first fixes
+    print(f"3 deg placement error: with wall fixes MAE {err.mean():.3f} m, |yaw err| {np.abs(yaw_err[late]).mean():.2f}"
+          f" deg; without MAE {err_off.mean():.3f} m, |yaw err| {np.abs(yaw_err_off[late]).mean():.2f} deg")
+    assert loc.heading.n_wall_fixes >= 10
+    assert np.abs(yaw_err[late]).mean() < 1.0
+    assert np.abs(yaw_err_off[late]).mean() > 2.0  # the map alone keeps the heading it was told
+    assert err.mean() < 0.8 * err_off.mean()
