@@ -13,6 +13,7 @@ from swarmscan.evaluation.recon_metrics import (
     facade_roof_faces,
     point_cloud_metrics,
     sample_surface,
+    seen_samples,
 )
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 
@@ -77,3 +78,19 @@ def test_coverage_counts_views_and_occlusion(building):
     assert cov["front (-y)"].counts.max() == 3
     assert cov["back (+y)"].fraction_seen(1) == 0.0  # hidden behind the building
     assert cov["roof (+z)"].fraction_seen(1) == 0.0  # level cameras cannot see the roof
+
+
+def test_completeness_seen_counts_only_what_the_cameras_saw(building):
+    mesh, box = building
+    K = CameraIntrinsics.from_fov(320, 240, np.radians(90))
+    front = [Pose.from_yaw_pitch([x, -6.0, 2.5], np.pi / 2, 0.0) for x in (2.0, 5.0, 8.0)]
+    cfg = ReconEvalConfig(max_samples=20000)
+    seen = seen_samples(mesh, cfg, front, K)
+    front_share = 10 * 5 / (2 * 10 * 5 + 2 * 6 * 5 + 10 * 6)
+    rng = np.random.default_rng(1)
+    pts = np.column_stack([rng.uniform(0, 10, 200000), np.zeros(200000), rng.uniform(0.08, 5, 200000)])
+    m = point_cloud_metrics(pts, mesh, cfg, box, seen)
+    assert m["seen_fraction"] == pytest.approx(front_share, abs=0.03)  # only the front wall is seen by 2+
+    assert m["completeness_5cm"] == pytest.approx(front_share, abs=0.03)
+    assert m["completeness_seen_5cm"] > 0.95  # all that was seen is there
+    assert "completeness_seen_5cm" not in point_cloud_metrics(pts, mesh, cfg, box)

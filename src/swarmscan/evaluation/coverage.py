@@ -61,6 +61,41 @@ def _face_grid(box: Box3, normal, u, v, cell_m: float):
     return pts.reshape(-1, 3), (nv, nu), (-su / 2, su / 2, -sv / 2, sv / 2)
 
 
+def view_counts(mesh, points: np.ndarray, normals: np.ndarray, poses: list[Pose],
+                intrinsics: list[CameraIntrinsics] | CameraIntrinsics, max_range_m: float = 60.0) -> np.ndarray:
+    """How many of the views ``poses`` (T_world_cam) see each surface point (N, 3) with normal (N, 3).
+
+    Seen: projects inside the image, within range, faces the camera (incidence under ~75 deg) and the ray
+    from the camera reaches it unoccluded (ray cast on ``mesh``, 5 cm tolerance).
+    """
+    if isinstance(intrinsics, CameraIntrinsics):
+        intrinsics = [intrinsics] * len(poses)
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    counts = np.zeros(len(P), int)
+    if len(P) == 0:
+        return counts
+    ray = mesh.ray
+    for T, K in zip(poses, intrinsics, strict=True):
+        c = T.t
+        p_cam = (P - c) @ T.R
+        uv, z = K.project(p_cam)
+        to_cam = c - P
+        dist = np.linalg.norm(to_cam, axis=1)
+        ok = (z > 0.1) & (dist < max_range_m) & (uv[:, 0] >= 0) & (uv[:, 0] <= K.width - 1)
+        ok &= (uv[:, 1] >= 0) & (uv[:, 1] <= K.height - 1)
+        ok &= np.einsum("ij,ij->i", N, to_cam) > 0.25 * dist  # incidence under ~75 deg
+        if not ok.any():
+            continue
+        k = np.flatnonzero(ok)
+        d = (P[k] - c) / dist[k, None]
+        locs, ir, _ = ray.intersects_location(np.broadcast_to(c, d.shape), d, multiple_hits=False)
+        first = np.full(len(k), np.inf)
+        first[ir] = np.linalg.norm(locs - c, axis=1)
+        counts[k[first >= dist[k] - 0.05]] += 1
+    return counts
+
+
 def facade_coverage(mesh, box: Box3, poses: list[Pose], intrinsics: list[CameraIntrinsics] | CameraIntrinsics,
                     cell_m: float = 0.25, max_range_m: float = 60.0) -> list[FacadeCoverage]:
     """Coverage grids of the five faces of ``box`` by views ``poses`` (T_world_cam) against ``mesh``."""
@@ -82,26 +117,7 @@ def facade_coverage(mesh, box: Box3, poses: list[Pose], intrinsics: list[CameraI
         valid[valid] &= np.abs((origins[valid] - surf[valid]) @ normal) < 1.0 + abs(normal @ box.size) * 0.5
         counts = np.where(valid, 0, -1).astype(int)
         vidx = np.flatnonzero(valid)
-        P = surf[vidx]
-        N = surf_n[vidx]
-        for T, K in zip(poses, intrinsics, strict=True):
-            c = T.t
-            p_cam = (P - c) @ T.R
-            uv, z = K.project(p_cam)
-            to_cam = c - P
-            dist = np.linalg.norm(to_cam, axis=1)
-            ok = (z > 0.1) & (dist < max_range_m) & (uv[:, 0] >= 0) & (uv[:, 0] <= K.width - 1)
-            ok &= (uv[:, 1] >= 0) & (uv[:, 1] <= K.height - 1)
-            ok &= np.einsum("ij,ij->i", N, to_cam) > 0.25 * dist  # incidence under ~75 deg
-            if not ok.any():
-                continue
-            k = np.flatnonzero(ok)
-            d = (P[k] - c) / dist[k, None]
-            locs, ir, _ = ray.intersects_location(np.broadcast_to(c, d.shape), d, multiple_hits=False)
-            first = np.full(len(k), np.inf)
-            first[ir] = np.linalg.norm(locs - c, axis=1)
-            visible = first >= dist[k] - 0.05
-            counts[vidx[k[visible]]] += 1
+        counts[vidx] = view_counts(mesh, surf[vidx], surf_n[vidx], poses, intrinsics, max_range_m)
         out.append(FacadeCoverage(name, counts.reshape(shape), extent))
     return out
 

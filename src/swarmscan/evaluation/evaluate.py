@@ -83,6 +83,11 @@ def print_tables(result: dict) -> None:
                 if f"fscore_{cm}" in m:
                     t.add_row(f"{label}: precision / completeness / F @ {cm}",
                               f"{m[f'precision_{cm}']:.1%} / {m[f'completeness_{cm}']:.1%} / {m[f'fscore_{cm}']:.1%}")
+            if "seen_fraction" in m and label != "sparse":
+                t.add_row(f"{label}: completeness @ 2/5/10 cm of the surface seen by 2+ cameras "
+                          f"({m['seen_fraction']:.0%} of it)",
+                          " / ".join(f"{m.get(f'completeness_seen_{cm}', float('nan')):.1%}"
+                                     for cm in ("2cm", "5cm", "10cm")))
         con.print(t)
     cov = rec.get("coverage")
     if cov:

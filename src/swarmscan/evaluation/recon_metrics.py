@@ -5,7 +5,11 @@
   reconstructed and after a similarity alignment (whose scale tells the metric scale error);
 * accuracy: distances from reconstructed points to the true mesh (median, 90th percentile);
 * completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces and ground
-  excluded) that has a reconstructed point within tau; precision at tau and the F-score.
+  excluded) that has a reconstructed point within tau; precision at tau and the F-score;
+* completeness_seen at tau: the same, restricted to the true surface that at least ``min_seen_views``
+  registered cameras saw (true poses, occlusion by the true mesh): what stereo could have reconstructed at
+  all. It tells the dense algorithm's losses apart from a flight plan that never looked at a facade; the
+  all-surface figures above stay the honest headline.
 
 Only points inside the building's box (grown by ``crop_margin_m``, higher than ``ground_clearance_m``) are
 judged: the true mesh is the building alone, so ground and neighbours have nothing to be compared with.
@@ -22,7 +26,7 @@ import numpy as np
 
 from swarmscan.errors import InputDataError
 from swarmscan.evaluation.trajectory import position_error_stats, umeyama
-from swarmscan.geometry import Box3, Pose
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 from swarmscan.run_folder import RunFolder
 
 log = logging.getLogger(__name__)
@@ -42,6 +46,9 @@ class ReconEvalConfig:
     """Reconstructed points farther than this outside the building box are ignored (neighbours, far ground)."""
     ground_clearance_m: float = 0.08
     """Points lower than this above the building's base are ignored (ground next to the walls)."""
+    min_seen_views: int = 2
+    """A true-surface sample counts as seen (for ``completeness_seen``) when this many registered cameras see it:
+    stereo needs two."""
     align: bool = False
     """Also align the model to the truth (similarity from camera centres) before measuring the points."""
     seed: int = 0
@@ -68,11 +75,11 @@ def facade_roof_faces(mesh) -> np.ndarray:
     return (n[:, 2] > -0.5) & ~on_ground
 
 
-def sample_surface(mesh, mask: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
-    """Area-uniform samples (n, 3) on the faces in ``mask``."""
+def sample_surface(mesh, mask: np.ndarray, n: int, seed: int = 0, return_faces: bool = False):
+    """Area-uniform samples (n, 3) on the faces in ``mask`` (and, with ``return_faces``, their face indices)."""
     tris = np.asarray(mesh.triangles)[mask]
     if len(tris) == 0:
-        return np.zeros((0, 3))
+        return (np.zeros((0, 3)), np.zeros(0, int)) if return_faces else np.zeros((0, 3))
     a = np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1) / 2
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(tris), size=n, p=a / a.sum())
@@ -80,7 +87,18 @@ def sample_surface(mesh, mask: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     flip = r1 + r2 > 1
     r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
     t = tris[idx]
-    return t[:, 0] + r1[:, None] * (t[:, 1] - t[:, 0]) + r2[:, None] * (t[:, 2] - t[:, 0])
+    pts = t[:, 0] + r1[:, None] * (t[:, 1] - t[:, 0]) + r2[:, None] * (t[:, 2] - t[:, 0])
+    return (pts, np.flatnonzero(mask)[idx]) if return_faces else pts
+
+
+def seen_samples(mesh, cfg: ReconEvalConfig, poses: list[Pose], intrinsics) -> np.ndarray:
+    """Mask over the completeness samples (same seed and count as :func:`point_cloud_metrics`) of those seen by
+    at least ``cfg.min_seen_views`` of the cameras ``poses`` (T_world_cam), see coverage.view_counts."""
+    from swarmscan.evaluation.coverage import view_counts
+
+    samples, faces = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed, return_faces=True)
+    counts = view_counts(mesh, samples, np.asarray(mesh.face_normals)[faces], poses, intrinsics)
+    return counts >= cfg.min_seen_views
 
 
 def building_box_of(rf: RunFolder, mesh) -> Box3:
@@ -102,8 +120,13 @@ def crop_to_building(points: np.ndarray, box: Box3, margin_m: float, ground_clea
     return box.contains(points, margin_m) & (points[:, 2] >= box.min[2] + ground_clearance_m)
 
 
-def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box3 | None = None) -> dict:
-    """Accuracy, completeness, precision and F-score of a cloud (N, 3) against the true mesh."""
+def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box3 | None = None,
+                        seen: np.ndarray | None = None) -> dict:
+    """Accuracy, completeness, precision and F-score of a cloud (N, 3) against the true mesh.
+
+    ``seen``: optional mask over the completeness samples (:func:`seen_samples`); adds ``completeness_seen_*``
+    and ``seen_fraction`` (share of the facade and roof surface that the cameras saw).
+    """
     import trimesh
     from scipy.spatial import cKDTree
 
@@ -131,6 +154,10 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
         out[f"precision_{cm}"] = p
         out[f"completeness_{cm}"] = r
         out[f"fscore_{cm}"] = f
+        if seen is not None:
+            out[f"completeness_seen_{cm}"] = float(np.mean(d_s[seen] <= tau)) if seen.any() else float("nan")
+    if seen is not None:
+        out["seen_fraction"] = float(np.mean(seen))
     return out
 
 
@@ -208,13 +235,19 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
         return result
     mesh = load_true_mesh(rf.true_mesh)
     box = building_box_of(rf, mesh)
+    seen = None
+    if have_truth:
+        intr = {r["name"]: CameraIntrinsics.from_dict(r["intrinsics"]) for r in manifest["images"]}
+        names = [n for n in sorted(sfm_poses) if n in true_by_name and n in intr]
+        if names:
+            seen = seen_samples(mesh, cfg, [true_by_name[n] for n in names], [intr[n] for n in names])
     clouds = {"dense": paths.fused, "sparse": paths.sparse_ply}
     for label, ply in clouds.items():
         if not ply.exists():
             continue
         pts, _ = read_points_ply(ply)
-        result[label] = point_cloud_metrics(pts, mesh, cfg, box)
+        result[label] = point_cloud_metrics(pts, mesh, cfg, box, seen)
         if cfg.align and T_align is not None and label == "dense":
             s, R, t = T_align["scale"], np.array(T_align["R"]), np.array(T_align["t"])
-            result[f"{label}_aligned"] = point_cloud_metrics(s * pts @ R.T + t, mesh, cfg, box)
+            result[f"{label}_aligned"] = point_cloud_metrics(s * pts @ R.T + t, mesh, cfg, box, seen)
     return result
