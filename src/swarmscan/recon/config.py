@@ -87,9 +87,27 @@ class DenseConfig:
     voxel_m: float | None = None
     """Fusion voxel size, metres; None: 1.5 x the median pixel footprint."""
     min_views: int = 2
-    """A fused point must be seen by this many distinct stereo pairs."""
-    min_texture_std: float = 2.5
-    """Pixels whose 7x7 grey-level standard deviation is below this are not trusted (sky, flat paint)."""
+    """A stereo point is kept when this many distinct stereo pairs (itself included) measure the same depth
+    (see ``consistency_px``)."""
+    consistency_px: float = 1.0
+    """Two pairs agree on a point when their depths differ by at most this many pixels of disparity (of both
+    pairs' depth uncertainty summed): tolerant where stereo is imprecise (short baseline, far), strict where it
+    is precise."""
+    max_check_pairs: int = 16
+    """Each pair's points are checked against at most this many other pairs, those that measured most of its
+    surface (the check's time grows with it; agreement of one more pair is all ``min_views=2`` needs)."""
+    block_size: int = 5
+    """SGBM matching block size, pixels (odd)."""
+    uniqueness_ratio: int = 2
+    """SGBM: the best match's cost must beat the second best by this percentage (loose: see
+    ``min_texture_std``)."""
+    max_disparities: int = 256
+    """Widest disparity search, pixels (a multiple of 16; SGBM's time and memory grow with it). A deeper range
+    (wide baseline, far background) is cut at its far end."""
+    min_texture_std: float = 1.0
+    """Pixels whose 7x7 grey-level standard deviation is below this are not trusted (sky, flat paint). Low: the
+    multi-view consistency check removes what SGBM guesses in weak texture; on demo2, 2.5 (and
+    ``uniqueness_ratio`` 10) lost 9 % of the seen surface at 5 cm for 1 % more precision."""
 
 
 @dataclass

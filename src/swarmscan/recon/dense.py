@@ -1,17 +1,21 @@
-"""Stage 5, CPU densification: StereoSGBM on pairs rectified from the SfM poses, fused across views.
+"""Stage 5, CPU densification: StereoSGBM on pairs rectified from the SfM poses, checked across pairs, fused.
 
 ``patch_match_stereo`` needs CUDA (DESIGN.md section 7), so dense geometry comes from classic stereo:
-for every registered image the best partners (baseline 6-45 % of the scene depth, similar viewing
-direction) are rectified with rotations computed from the SfM poses directly (both cameras turned so
-that their x axis runs along the baseline; this also handles vertical baselines, e.g. nadir roof
-images), undistorted and rectified in one ``remap``, matched by SGBM, and back-projected. Fusion keeps a
-voxel only when at least ``min_views`` different stereo pairs put a point into it (consistency across
-views), and outputs one averaged, coloured, normal-oriented point per voxel.
+for every registered image partners (baseline 6-90 % of the scene depth, similar viewing direction) are
+chosen to cover the sparse points it observes, rectified with rotations computed from the SfM poses
+directly (both cameras turned so that their x axis runs along the baseline; this also handles vertical
+baselines, e.g. nadir roof images), undistorted and rectified in one ``remap``, matched by SGBM (loose
+uniqueness and texture thresholds), and back-projected. Multi-view geometric consistency then decides what
+is kept: each pair's points are projected into the other pairs' rectified disparity grids and kept when at
+least ``min_views`` pairs measure the same depth (within their disparity uncertainty), moved to the
+precision-weighted mean of those depths. The kept points are thinned to one averaged, coloured point per
+voxel, with the normal of the local surface from the disparity grids.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +42,8 @@ class View:
     """SfM pose."""
     depth_range_m: tuple[float, float, float]
     """(5th percentile, median, 95th percentile) depth of the sparse points this view observes."""
+    point_ids: np.ndarray | None = None
+    """Sorted ids of the sparse points this view observes (covisibility for pair selection); None: unknown."""
 
 
 def _intrinsics_from_colmap(cam) -> CameraIntrinsics:
@@ -85,12 +91,22 @@ def views_from_model(model_dir: Path, image_root: Path) -> list[View]:
         if len(z) < 10:
             continue
         views.append(View(im.name, Path(image_root) / im.name, _intrinsics_from_colmap(rec.cameras[im.camera_id]),
-                          T_cam_world.inverse(), tuple(float(v) for v in np.percentile(z, [5, 50, 95]))))
+                          T_cam_world.inverse(), tuple(float(v) for v in np.percentile(z, [5, 50, 95])),
+                          np.unique(np.asarray(ids, np.int64))))
     return views
 
 
 def select_stereo_pairs(views: list[View], cfg: DenseConfig) -> list[tuple[int, int]]:
-    """Unordered stereo pairs (i, j), up to ``pairs_per_image`` per reference view, best geometry first."""
+    """Unordered stereo pairs (i, j), up to ``pairs_per_image`` per reference view.
+
+    Candidates have a usable baseline (``min/max_baseline_ratio`` of the view's depth, not along the optical
+    axis) and similar viewing directions. With covisibility (the sparse points each view observes) partners
+    are chosen greedily to cover the reference's sparse points, each at most twice (two pairs are what the
+    consistency check needs; a point's first pair counts double), a candidate's gain weighted by its
+    geometry: on a facade flown with a large capture spacing every partner overlaps only part of the image,
+    and the geometrically best two (often both on one side) left the rest of the view without stereo.
+    Without covisibility: best geometry first.
+    """
     centers = np.array([v.T_world_cam.t for v in views])
     axes = np.array([v.T_world_cam.R[:, 2] for v in views])
     cos_max = np.cos(np.radians(cfg.max_pair_angle_deg))
@@ -106,7 +122,25 @@ def select_stereo_pairs(views: list[View], cfg: DenseConfig) -> list[tuple[int, 
         ok[i] = False
         cand = np.flatnonzero(ok)
         score = np.abs(ratio[cand] - 0.15) + 0.5 * (1 - axes[cand] @ axes[i]) + 0.3 * along_axis[cand]
-        for j in cand[np.argsort(score)][: cfg.pairs_per_image]:
+        cand = cand[np.argsort(score)]
+        score = np.sort(score)
+        if v.point_ids is None or len(v.point_ids) == 0 or any(views[j].point_ids is None for j in cand):
+            chosen = list(cand[: cfg.pairs_per_image])
+        else:
+            shared = [np.isin(v.point_ids, views[j].point_ids, assume_unique=True) for j in cand]
+            weight = 1.0 / (1.0 + score)
+            covered = np.zeros(len(v.point_ids), np.int32)
+            chosen = []
+            for _ in range(min(cfg.pairs_per_image, len(cand))):
+                value = np.select([covered == 0, covered == 1], [1.0, 0.5], 0.0)  # a first pair counts double
+                gain = np.array([weight[k] * value[shared[k]].sum() if cand[k] not in chosen else -1.0
+                                 for k in range(len(cand))])
+                k = int(np.argmax(gain))
+                if gain[k] <= 0.02 * len(v.point_ids):
+                    break
+                chosen.append(cand[k])
+                covered += shared[k]
+        for j in chosen:
             pairs.add((min(i, int(j)), max(i, int(j))))
     return sorted(pairs)
 
@@ -120,9 +154,65 @@ def _load_rgb(path: Path) -> np.ndarray:
     return bgr[:, :, ::-1].copy()
 
 
-def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, rgb_j: np.ndarray,
-                       stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """World points (M, 3) float32 and colours (M, 3) uint8 from one rectified SGBM pair (i left)."""
+@dataclass
+class PairDisparity:
+    """One rectified stereo pair's disparity on its reference (left) view's rectified grid, subsampled.
+
+    Kept for the whole stage so that every other pair's points can be checked against it (multi-view
+    consistency): stored as SGBM's fixed-point int16 (1/16 px), about 0.4 MB a pair at 800 px.
+    """
+
+    R_rect_world: np.ndarray
+    """(3, 3) rows: the rectified axes in the world."""
+    centre: np.ndarray
+    """(3,) reference camera centre, world."""
+    f: float
+    """Rectified focal length, pixels."""
+    cx: float
+    """Rectified principal point x, pixels."""
+    cy: float
+    """Rectified principal point y, pixels."""
+    baseline_m: float
+    """Stereo baseline, SfM units (metres with pose priors)."""
+    stride: int
+    """Grid cell (r, c) is rectified pixel (r * stride, c * stride)."""
+    disp16: np.ndarray
+    """(h, w) int16 disparity x 16; -1 where no trusted match."""
+
+    def disparity(self) -> np.ndarray:
+        """(h, w) float32 disparity in pixels, NaN where none."""
+        d = self.disp16.astype(np.float32) / 16.0
+        d[self.disp16 < 0] = np.nan
+        return d
+
+    def depth_sigma(self, z: np.ndarray) -> np.ndarray:
+        """Depth change (same units as z) of one pixel of disparity at rectified depth ``z``."""
+        return z * z / (self.f * self.baseline_m)
+
+    def lookup(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rectified depth of world points (N, 3) and the depth this pair measured along the same grid pixel
+        (NaN where the point is behind, outside the grid or has no match). float32: this is the inner loop of
+        the consistency check."""
+        p = (np.asarray(pts, np.float32) - self.centre.astype(np.float32)) @ self.R_rect_world.T.astype(np.float32)
+        z = p[:, 2]
+        h, w = self.disp16.shape
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (self.f / self.stride) / z
+            c = np.rint(p[:, 0] * s + self.cx / self.stride)
+            r = np.rint(p[:, 1] * s + self.cy / self.stride)
+        inside = (z > 1e-6) & (c >= 0) & (c < w) & (r >= 0) & (r < h)
+        idx = np.where(inside, r * w + c, 0).astype(np.int64)
+        d16 = self.disp16.ravel()[idx]
+        ok = inside & (d16 > 0)
+        with np.errstate(divide="ignore"):
+            z_map = np.where(ok, np.float32(16.0 * self.f * self.baseline_m) / d16, np.nan).astype(np.float32)
+        return z, z_map
+
+
+def stereo_pair_disparity(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, rgb_j: np.ndarray,
+                          stride: int = 2) -> tuple[PairDisparity, np.ndarray]:
+    """SGBM disparity of one pair rectified from the SfM poses (i left), and the rectified left colours on the
+    same grid ((h, w, 3) uint8)."""
     import cv2
 
     c_i, c_j = vi.T_world_cam.t, vj.T_world_cam.t
@@ -165,34 +255,124 @@ def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, 
         rect.append((img, valid > 0))
     z_lo = 0.8 * min(vi.depth_range_m[0], vj.depth_range_m[0])
     z_hi = 1.25 * max(vi.depth_range_m[2], vj.depth_range_m[2])
+    d_max = int(np.ceil(f * B / max(z_lo, 1e-3)))
     d_min = int(np.floor(f * B / z_hi))
-    n_disp = int(np.ceil((f * B / max(z_lo, 1e-3) - d_min) / 16.0)) * 16
-    n_disp = int(np.clip(n_disp, 16, 256))
-    bs = 5
+    n_disp = int(np.clip(int(np.ceil((d_max - d_min) / 16.0)) * 16, 16, cfg.max_disparities))
+    # Too deep a range for the search (a wide baseline, far background in the sparse points): keep the near
+    # end, where the scanned surface is, and give up the far background rather than the facade.
+    d_min = max(d_min, d_max - n_disp)
+    bs = cfg.block_size
     sgbm = cv2.StereoSGBM_create(minDisparity=d_min, numDisparities=n_disp, blockSize=bs, P1=8 * 3 * bs * bs,
-                                 P2=32 * 3 * bs * bs, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
-                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
+                                 P2=32 * 3 * bs * bs, disp12MaxDiff=1, uniquenessRatio=cfg.uniqueness_ratio,
+                                 speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
     gl = cv2.cvtColor(rect[0][0], cv2.COLOR_RGB2GRAY)
     gr = cv2.cvtColor(rect[1][0], cv2.COLOR_RGB2GRAY)
-    disp = sgbm.compute(gl, gr).astype(np.float32) / 16.0
+    disp16 = sgbm.compute(gl, gr)
     # Texture mask: SGBM "matches" flat regions (sky, plain paint) at arbitrary depths.
     g = gl.astype(np.float32)
     mean = cv2.boxFilter(g, -1, (7, 7))
     var = cv2.boxFilter(g * g, -1, (7, 7)) - mean * mean
     textured = var > cfg.min_texture_std ** 2
     vv, uu = np.mgrid[0:H:stride, 0:W:stride]
-    d = disp[vv, uu]
+    d16 = disp16[vv, uu]
+    d = d16.astype(np.float32) / 16.0
     ok = (d > d_min + 0.5) & (d < d_min + n_disp - 1) & rect[0][1][vv, uu] & textured[vv, uu]
     u_r = uu - d
     ok &= (u_r >= 0) & (u_r <= W - 1)
     ok[ok] &= rect[1][1][vv[ok], np.clip(np.round(u_r[ok]).astype(int), 0, W - 1)]
-    Z = f * B / d[ok]
-    X = (uu[ok] - cx) * Z / f
-    Y = (vv[ok] - cy) * Z / f
-    p_rect = np.stack([X, Y, Z], 1)
-    p_world = p_rect @ R_rect_world + c_i
-    colors = rect[0][0][vv[ok], uu[ok]]
-    return p_world.astype(np.float32), colors.astype(np.uint8)
+    pd = PairDisparity(R_rect_world, np.asarray(c_i, float), float(f), float(cx), float(cy), B, stride,
+                       np.where(ok, d16, -1).astype(np.int16))
+    return pd, rect[0][0][vv, uu]
+
+
+NORMAL_SPAN_CELLS = 2
+"""Normals from the disparity grid use neighbours this many grid cells away on each side (a 4-cell span,
+~10 cm at 4 m with stride 2 and 800 px): short spans make them follow the disparity noise."""
+
+
+def pair_points(pd: PairDisparity, colors: np.ndarray,
+                with_normals: bool = False) -> tuple[np.ndarray, ...]:
+    """World points (M, 3) float64 and colours (M, 3) uint8 of a pair's trusted disparities; with
+    ``with_normals`` also unit normals (M, 3) of the local surface from the disparity grid (central differences
+    over :data:`NORMAL_SPAN_CELLS`, NaN where a neighbour is missing), turned towards the camera."""
+    d = pd.disparity()
+    h, w = d.shape
+    rr, cc = np.mgrid[0:h, 0:w]
+    Z = pd.f * pd.baseline_m / d
+    grid = np.stack([(cc * pd.stride - pd.cx) * Z / pd.f, (rr * pd.stride - pd.cy) * Z / pd.f, Z], -1)
+    ok = np.isfinite(d)
+    p_world = grid[ok] @ pd.R_rect_world + pd.centre
+    if not with_normals:
+        return p_world, colors[ok]
+    k = NORMAL_SPAN_CELLS
+    du = np.full_like(grid, np.nan)
+    dv = np.full_like(grid, np.nan)
+    du[:, k:-k] = grid[:, 2 * k:] - grid[:, :-2 * k]
+    dv[k:-k] = grid[2 * k:] - grid[:-2 * k]
+    n = np.cross(du[ok], dv[ok])  # rectified frame: x right, y down, z forward
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n = n @ pd.R_rect_world
+    flip = np.einsum("ij,ij->i", n, pd.centre - p_world) < 0
+    n[flip] *= -1
+    return p_world, colors[ok], n
+
+
+def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, rgb_j: np.ndarray,
+                       stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """World points (M, 3) float32 and colours (M, 3) uint8 from one rectified SGBM pair (i left)."""
+    pd, colors = stereo_pair_disparity(vi, vj, cfg, rgb_i, rgb_j, stride)
+    p, c = pair_points(pd, colors)
+    return p.astype(np.float32), c
+
+
+def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig,
+                      ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Multi-view geometric consistency of the pairs' points; returns per pair (kept mask, refined points).
+
+    A point of pair p is confirmed by another pair q when, projected into q's rectified reference view, its
+    depth agrees with the depth q measured at that pixel within ``consistency_px`` pixels of disparity of
+    either pair (the sum of both pairs' depth uncertainties there). A wrong match of one pair (repetitive
+    facade texture, reflections) is rarely confirmed by an independent pair at the same wrong depth, whereas a
+    true surface is; the voxel vote this replaces needed two noisy points to fall into the same voxel, which
+    dropped most true surface seen by only two or three pairs. Kept points (``min_views`` pairs in all,
+    itself included) are moved along their own ray to the precision-weighted mean depth of all confirming
+    pairs, which averages out the independent disparity noise.
+    """
+    out = []
+    n = len(pairs)
+    probe = [pts[:: max(1, len(pts) // 200)] for pts in points]
+    for a in range(n):
+        pa, pts = pairs[a], points[a]
+        if len(pts) == 0:
+            out.append((np.zeros(0, bool), pts))
+            continue
+        z_a = (pts - pa.centre) @ pa.R_rect_world[2]
+        sig_a = pa.depth_sigma(z_a)
+        w_sum = 1.0 / sig_a ** 2
+        dz_sum = np.zeros(len(pts))
+        support = np.ones(len(pts), np.int32)
+        # The pairs that measured most of p's surface (a sample of its points) check it, at most
+        # max_check_pairs of them: support needs few, and the nearly unseen ones cost as much as the others.
+        hit = np.array([np.isfinite(pairs[b].lookup(probe[a])[1]).mean() if b != a else 0.0 for b in range(n)])
+        order = np.argsort(-hit)[: cfg.max_check_pairs]
+        for b in order[hit[order] >= 0.05]:
+            pb = pairs[b]
+            z_b, z_map = pb.lookup(pts)
+            sig_b = pb.depth_sigma(np.where(np.isfinite(z_map), z_map, 1.0))
+            diff = z_map - z_b
+            ok = np.abs(diff) <= cfg.consistency_px * (sig_a + sig_b)
+            support += ok
+            w = 1.0 / sig_b[ok] ** 2
+            w_sum[ok] += w
+            dz_sum[ok] += w * diff[ok]
+        keep = support >= cfg.min_views
+        # Depth change along q's ray ~ along p's ray: the pairs' axes are within max_pair_angle_deg.
+        z_new = z_a + dz_sum / w_sum
+        ray = pts - pa.centre
+        refined = pa.centre + ray * (z_new / z_a)[:, None]
+        out.append((keep, refined))
+    return out
 
 
 def _voxel_keys(pts: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -218,36 +398,53 @@ class VoxelFuser:
         self._counts: list[np.ndarray] = []
         self.raw_points = 0
 
-    def add(self, pts: np.ndarray, cols: np.ndarray, centre: np.ndarray) -> None:
-        """One stereo cloud: points (M, 3), colours (M, 3), the reference camera centre (3,)."""
+    def add(self, pts: np.ndarray, cols: np.ndarray, centre: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """One stereo cloud: points (M, 3), colours (M, 3), the reference camera centre (3,) and optionally unit
+        normals (M, 3), NaN where unknown."""
         if len(pts) == 0:
             return
         p = np.asarray(pts, np.float64)
         vdir = np.asarray(centre, float) - p
         vdir /= np.maximum(np.linalg.norm(vdir, axis=1, keepdims=True), 1e-9)
-        k, sm, cnt = _aggregate(_voxel_keys(p, self.voxel_m), np.hstack([p, np.asarray(cols, np.float64), vdir]))
+        if normals is None:
+            nrm = np.zeros_like(p)
+            has = np.zeros((len(p), 1))
+        else:
+            nrm = np.asarray(normals, np.float64)
+            has = np.isfinite(nrm[:, :1]).astype(float)
+            nrm = np.where(has > 0, nrm, 0.0)
+        k, sm, cnt = _aggregate(_voxel_keys(p, self.voxel_m),
+                                np.hstack([p, np.asarray(cols, np.float64), vdir, nrm, has]))
         self._keys.append(k)
         self._sums.append(sm)
         self._counts.append(cnt)
         self.raw_points += len(p)
 
-    def result(self, min_views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def result(self, min_views: int, with_normals: bool = False):
         """Points (K, 3), colours (K, 3) uint8 and mean unit view directions (K, 3) (point -> camera) of the
-        voxels that at least ``min_views`` different clouds hit."""
+        voxels that at least ``min_views`` different clouds hit; with ``with_normals`` also the mean of the
+        normals given to :meth:`add` (K, 3), NaN where none was."""
         if not self._keys:
-            return np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3))
+            empty = (np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3)))
+            return empty + (np.zeros((0, 3)),) if with_normals else empty
         uniq, inv = np.unique(np.concatenate(self._keys), return_inverse=True)
         support = np.bincount(inv, minlength=len(uniq))  # one row per cloud and voxel: rows = distinct clouds
         s_all = np.concatenate(self._sums)
         c_all = np.bincount(inv, weights=np.concatenate(self._counts), minlength=len(uniq))
-        tot = np.stack([np.bincount(inv, weights=s_all[:, a], minlength=len(uniq)) for a in range(9)], 1)
+        tot = np.stack([np.bincount(inv, weights=s_all[:, a], minlength=len(uniq)) for a in range(s_all.shape[1])], 1)
         keep = support >= min_views
         tot, c_all = tot[keep], c_all[keep]
         out_p = tot[:, 0:3] / c_all[:, None]
         out_c = np.clip(np.round(tot[:, 3:6] / c_all[:, None]), 0, 255).astype(np.uint8)
         out_v = tot[:, 6:9]
         out_v /= np.maximum(np.linalg.norm(out_v, axis=1, keepdims=True), 1e-9)
-        return out_p, out_c, out_v
+        if not with_normals:
+            return out_p, out_c, out_v
+        out_n = tot[:, 9:12]
+        norm = np.linalg.norm(out_n, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out_n = np.where((tot[:, 12:13] > 0) & (norm > 1e-9), out_n / norm, np.nan)
+        return out_p, out_c, out_v, out_n
 
 
 def fuse_points(chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]], voxel_m: float,
@@ -259,21 +456,27 @@ def fuse_points(chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]], voxel_m
     return fuser.result(min_views)
 
 
-def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16, block: int = 200000) -> np.ndarray:
-    """PCA normals (N, 3) of a cloud, oriented towards the cameras that saw each point (blockwise in memory)."""
+def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16, block: int = 200000,
+                     only: np.ndarray | None = None) -> np.ndarray:
+    """PCA normals (N, 3) of a cloud, oriented towards the cameras that saw each point (blockwise in memory).
+
+    ``only``: indices of the points that need one (the others are returned as NaN); all by default.
+    """
     from scipy.spatial import cKDTree
 
     n = len(points)
     if n < 3:
         return np.tile([0.0, 0.0, 1.0], (n, 1))
     k = min(k, n)
+    todo = np.arange(n) if only is None else np.asarray(only, np.int64)
     tree = cKDTree(points)
-    normals = np.empty((n, 3))
-    for a in range(0, n, block):
-        _, idx = tree.query(points[a:a + block], k=k)
+    normals = np.full((n, 3), np.nan)
+    for a in range(0, len(todo), block):
+        sel = todo[a:a + block]
+        _, idx = tree.query(points[sel], k=k)
         nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
         _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
-        normals[a:a + block] = vecs[:, :, 0]
+        normals[sel] = vecs[:, :, 0]
     flip = np.einsum("ni,ni->n", normals, view_dirs) < 0
     normals[flip] *= -1
     return normals
@@ -313,19 +516,47 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
         scale = min(1.0, cfg.max_image_size_px / max(views[0].K.width, views[0].K.height))
         pix = np.median([v.depth_range_m[1] / (v.K.fx * scale) for v in views])
         voxel = float(1.5 * pix)
-    fuser = VoxelFuser(voxel)
+    t0 = time.perf_counter()
+    pair_maps: list[PairDisparity] = []
+    pair_pts: list[np.ndarray] = []
+    pair_cols: list[np.ndarray] = []
+    pair_nrm: list[np.ndarray] = []
+    group_of: list[int] = []
+    gid = {id(g): k for k, g in enumerate(view_groups)}
     for n_done, (g, i, j) in enumerate(jobs):
-        p, c = stereo_pair_points(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
-        fuser.add(p, c, g[i].T_world_cam.t)
+        pd, colors = stereo_pair_disparity(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
+        p, c, nrm = pair_points(pd, colors, with_normals=True)
+        pair_maps.append(pd)
+        pair_pts.append(p)
+        pair_cols.append(c)
+        pair_nrm.append(nrm.astype(np.float32))
+        group_of.append(gid[id(g)])
         if progress is not None:
             progress(n_done + 1, len(jobs))
-    pts, cols, vdir = fuser.result(cfg.min_views)
+    raw = int(sum(len(p) for p in pair_pts))
+    t1 = time.perf_counter()
+    fuser = VoxelFuser(voxel)
+    group_of_arr = np.array(group_of)
+    kept = 0
+    for k in range(len(view_groups)):
+        idx = np.flatnonzero(group_of_arr == k)  # models are placed independently: never cross-check them
+        checked = consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg)
+        for a, (keep, refined) in zip(idx, checked, strict=True):
+            kept += int(keep.sum())
+            fuser.add(refined[keep], pair_cols[a][keep], pair_maps[a].centre, pair_nrm[a][keep])
+    pts, cols, vdir, normals = fuser.result(1, with_normals=True)
+    t2 = time.perf_counter()
     if len(pts) < 100:
         raise ReconstructionError(f"dense: only {len(pts)} consistent points after fusion (stereo found no "
                                   f"agreeing depth; texture too weak or poses wrong)")
-    normals = estimate_normals(pts, vdir)
+    # Normals come from each pair's disparity grid (averaged per voxel); PCA on the cloud only where no pair had
+    # the neighbours for one (isolated points, depth edges): PCA over the whole cloud was a third of the stage.
+    missing = np.flatnonzero(~np.isfinite(normals[:, 0]))
+    if len(missing):
+        normals[missing] = estimate_normals(pts, vdir, only=missing)[missing]
     write_points_ply(out_ply, pts, cols, normals)
-    raw = int(fuser.raw_points)
-    log.info("dense: %d stereo pairs in %d model(s), %d raw points -> %d fused points (voxel %.3f m)", len(jobs),
-             len(view_groups), raw, len(pts), voxel)
-    return {"stereo_pairs": len(jobs), "raw_points": raw, "fused_points": int(len(pts)), "voxel_m": voxel}
+    log.info("dense: %d stereo pairs in %d model(s), %d raw points, %d confirmed by >= %d pairs -> %d fused points "
+             "(voxel %.3f m); stereo %.1f s, consistency %.1f s, normals %.1f s", len(jobs), len(view_groups), raw,
+             kept, cfg.min_views, len(pts), voxel, t1 - t0, t2 - t1, time.perf_counter() - t2)
+    return {"stereo_pairs": len(jobs), "raw_points": raw, "consistent_points": kept, "fused_points": int(len(pts)),
+            "voxel_m": voxel}

@@ -1,0 +1,117 @@
+"""Dense stage pieces on synthetic views of a textured wall: SGBM depth, the disparity range, the
+multi-view consistency check, partner selection by covisibility. Fast: images are warped, not rendered."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmscan.geometry import CameraIntrinsics, Pose
+from swarmscan.recon.config import DenseConfig
+from swarmscan.recon.dense import (
+    PairDisparity,
+    View,
+    consistent_points,
+    pair_points,
+    select_stereo_pairs,
+    stereo_pair_disparity,
+)
+
+K = CameraIntrinsics.from_fov(320, 240, np.radians(90))
+DEPTH = 4.0  # the wall is the plane y = 0, cameras at y = -4 look along +y
+TEX_M_PER_PX = 0.01
+TEX_ORIGIN = (-6.0, 4.0)  # (x, z) of texture pixel (0, 0)
+
+
+@pytest.fixture(scope="module")
+def texture() -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(0)
+    noise = rng.uniform(0, 255, (800, 1500)).astype(np.float32)
+    tex = cv2.GaussianBlur(noise, (0, 0), 1.5)
+    tex = (tex - tex.mean()) * 4 + 128
+    return np.repeat(np.clip(tex, 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
+
+
+def wall_view(x: float, texture: np.ndarray, depth_range=(3.8, 4.0, 4.2),
+              K: CameraIntrinsics = K) -> tuple[View, np.ndarray]:
+    """A camera at (x, -4, 1.5) facing the wall, and its image (the texture warped by the plane homography)."""
+    import cv2
+
+    T = Pose.from_yaw_pitch([x, -DEPTH, 1.5], np.pi / 2, 0.0)
+    # texture pixel (tu, tv, 1) -> world (x0 + s tu, 0, z0 - s tv)
+    M = np.array([[TEX_M_PER_PX, 0, TEX_ORIGIN[0]], [0, 0, 0], [0, -TEX_M_PER_PX, TEX_ORIGIN[1]]])
+    R_cw = T.R.T
+    H = K.K @ (R_cw @ M + (-R_cw @ T.t)[:, None] * np.array([[0, 0, 1.0]]))
+    img = cv2.warpPerspective(texture, H, (K.width, K.height), flags=cv2.INTER_LINEAR)
+    return View(f"x{x}", Path("unused"), K, T, depth_range), img
+
+
+def wall_error(pts: np.ndarray) -> np.ndarray:
+    """Distance of points to the wall plane."""
+    return np.abs(pts[:, 1])
+
+
+def test_sgbm_pair_measures_the_wall(texture):
+    (vi, a), (vj, b) = wall_view(0.0, texture), wall_view(1.2, texture)
+    pd, colors = stereo_pair_disparity(vi, vj, DenseConfig(), a, b)
+    pts, cols, normals = pair_points(pd, colors, with_normals=True)
+    assert len(pts) > 5000
+    assert np.median(wall_error(pts)) < 0.01
+    good = np.isfinite(normals[:, 0])
+    assert good.mean() > 0.8 and np.median(normals[good, 1]) < -0.98  # facing the cameras (-y)
+
+
+def test_wide_range_keeps_the_near_surface(texture):
+    # Far outliers in the sparse depths (95th percentile 50 m) and a baseline as long as the depth: the needed
+    # search is deeper than max_disparities; it must be cut at the far end, not at the wall.
+    far = (3.0, 4.0, 50.0)
+    big = CameraIntrinsics.from_fov(640, 480, np.radians(90))  # the wall at 320 px of disparity, the search 20-276
+    (vi, a), (vj, b) = wall_view(0.0, texture, far, big), wall_view(4.0, texture, far, big)
+    pd, colors = stereo_pair_disparity(vi, vj, DenseConfig(), a, b)
+    pts, _ = pair_points(pd, colors)
+    assert len(pts) > 2000
+    assert np.median(wall_error(pts)) < 0.01
+
+
+def test_consistency_keeps_agreeing_pairs_and_drops_a_wrong_one(texture):
+    views = [wall_view(x, texture) for x in (0.0, 0.8, 1.6)]
+    cfg = DenseConfig()
+    maps, pts = [], []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        pd, colors = stereo_pair_disparity(views[i][0], views[j][0], cfg, views[i][1], views[j][1])
+        maps.append(pd)
+        pts.append(pair_points(pd, colors)[0])
+    # a fourth "pair" that matched everything 6 px off: a consistent but wrong surface ~0.5 m in front of the wall
+    bad = PairDisparity(maps[0].R_rect_world, maps[0].centre, maps[0].f, maps[0].cx, maps[0].cy,
+                        maps[0].baseline_m, maps[0].stride,
+                        np.where(maps[0].disp16 > 0, maps[0].disp16 + 6 * 16, -1).astype(np.int16))
+    maps.append(bad)
+    pts.append(pair_points(bad, np.zeros(bad.disp16.shape + (3,), np.uint8))[0])
+    out = consistent_points(maps, pts, cfg)
+    for k in range(3):
+        keep, refined = out[k]
+        assert keep.mean() > 0.5
+        assert np.median(wall_error(refined[keep])) <= np.median(wall_error(pts[k][keep])) + 1e-4
+        assert np.percentile(wall_error(refined[keep]), 90) < 0.03
+    assert out[3][0].mean() < 0.02  # nobody confirms the wrong surface
+
+
+def test_partners_cover_both_sides_of_the_reference():
+    # reference at x = 0; two near-duplicate partners on its left, one a little farther on its right
+    xs = [0.0, -0.6, -0.7, 0.8]
+    ids = np.arange(-40, 41)  # sparse points every 10 cm on the wall, x = id / 10
+    views = []
+    for x in xs:
+        seen = ids[np.abs(ids / 10.0 - x) <= DEPTH]  # 90 deg field of view
+        views.append(View(f"x{x}", Path("unused"), K, Pose.from_yaw_pitch([x, -DEPTH, 1.5], np.pi / 2, 0.0),
+                          (3.8, 4.0, 4.2), seen.astype(np.int64)))
+    cfg = DenseConfig(pairs_per_image=2)
+    pairs = set(select_stereo_pairs(views, cfg))
+    assert (0, 1) in pairs and (0, 3) in pairs  # left and right, not the two on the left
+    # without covisibility: the two geometrically best (both on the left)
+    blind = [View(v.name, v.path, v.K, v.T_world_cam, v.depth_range_m) for v in views]
+    assert (0, 2) in set(select_stereo_pairs(blind, cfg))
