@@ -94,3 +94,19 @@ def test_completeness_seen_counts_only_what_the_cameras_saw(building):
     assert m["completeness_5cm"] == pytest.approx(front_share, abs=0.03)
     assert m["completeness_seen_5cm"] > 0.95  # all that was seen is there
     assert "completeness_seen_5cm" not in point_cloud_metrics(pts, mesh, cfg, box)
+
+
+def test_per_model_alignment_moves_each_model_by_its_own_similarity(tmp_path):
+    import json
+
+    from swarmscan.evaluation.recon_metrics import _align_per_model
+
+    pts = np.arange(15, dtype=float).reshape(5, 3)
+    (tmp_path / "summary.json").write_text(json.dumps({"models": ["0", "1"], "model_points": [2, 3]}))
+    eye = np.eye(3).tolist()
+    sims = {"0": {"scale": 1.0, "R": eye, "t": [1.0, 0, 0]}, "1": {"scale": 2.0, "R": eye, "t": [0, 0, 0]}}
+    out = _align_per_model(pts, tmp_path / "summary.json", sims, sims["0"])
+    assert np.allclose(out[:2], pts[:2] + [1, 0, 0]) and np.allclose(out[2:], 2 * pts[2:])
+    (tmp_path / "old.json").write_text(json.dumps({"fused_points": 5}))
+    assert _align_per_model(pts, tmp_path / "old.json", sims, sims["0"]) is None  # no per-model record
+    assert _align_per_model(pts, tmp_path / "summary.json", {"0": sims["0"]}, sims["0"]) is None  # one model

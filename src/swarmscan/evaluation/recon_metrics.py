@@ -11,6 +11,11 @@
   all. It tells the dense algorithm's losses apart from a flight plan that never looked at a facade; the
   all-surface figures above stay the honest headline.
 
+With ``align``, the dense cloud is also judged after one similarity of all cameras to the truth
+(``dense_aligned``) and, when the flight was reconstructed as several SfM models, after aligning each model
+on its own by its cameras (``dense_aligned_per_model``): a diagnostic of the dense stereo alone, free of how
+the models were placed relative to each other; not a figure of what the system delivers.
+
 Only points inside the building's box (grown by ``crop_margin_m``, higher than ``ground_clearance_m``) are
 judged: the true mesh is the building alone, so ground and neighbours have nothing to be compared with.
 """
@@ -192,6 +197,28 @@ def _true_poses_by_name(rf: RunFolder, manifest: dict) -> dict[str, Pose]:
     return out
 
 
+def _apply_sim3(T: dict, pts: np.ndarray) -> np.ndarray:
+    return T["scale"] * np.asarray(pts, float) @ np.array(T["R"]).T + np.array(T["t"])
+
+
+def _align_per_model(pts: np.ndarray, dense_summary: Path, model_sim3: dict[str, dict], T_all: dict):
+    """The dense cloud with each SfM model's points moved by that model's own similarity to truth (the dense
+    summary says how many points of each model fused.ply holds, in order); None for a single model or an
+    older cloud without that record. A model too small for its own alignment takes the common one."""
+    if len(model_sim3) < 2 or not Path(dense_summary).exists():
+        return None
+    info = json.loads(Path(dense_summary).read_text())
+    names, counts = info.get("models"), info.get("model_points")
+    if not names or not counts or len(names) != len(counts) or sum(counts) != len(pts):
+        return None
+    out = np.empty((len(pts), 3))
+    start = 0
+    for name, n in zip(names, counts, strict=True):
+        out[start:start + n] = _apply_sim3(model_sim3.get(name, T_all), pts[start:start + n])
+        start += n
+    return out
+
+
 def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
                             cfg: ReconEvalConfig | None = None) -> dict:
     """All reconstruction metrics of a run folder (reconstructed into ``recon_root``, default the run)."""
@@ -211,6 +238,7 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
                     "registered_fraction": len(sfm_poses) / max(1, n_images)}
     have_truth = rf.truth_db.exists()
     T_align = None
+    model_sim3: dict[str, dict] = {}
     if have_truth:
         from swarmscan.recon.sfm import model_dirs
 
@@ -221,6 +249,8 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
         per_model = []
         for mdir in model_dirs(paths.out.sparse):
             c = camera_metrics(load_model_poses(mdir), true_by_name)
+            if "sim3" in c:
+                model_sim3[mdir.name] = c["sim3"]
             if "position_aligned" in c:
                 per_model.append({"model": mdir.name, "images": c["num_compared"],
                                   "mission_frame_median_m": c["position_mission_frame"]["median_m"],
@@ -248,6 +278,8 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
         pts, _ = read_points_ply(ply)
         result[label] = point_cloud_metrics(pts, mesh, cfg, box, seen)
         if cfg.align and T_align is not None and label == "dense":
-            s, R, t = T_align["scale"], np.array(T_align["R"]), np.array(T_align["t"])
-            result[f"{label}_aligned"] = point_cloud_metrics(s * pts @ R.T + t, mesh, cfg, box, seen)
+            result[f"{label}_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen)
+            per_model = _align_per_model(pts, paths.out.dense / "summary.json", model_sim3, T_align)
+            if per_model is not None:
+                result[f"{label}_aligned_per_model"] = point_cloud_metrics(per_model, mesh, cfg, box, seen)
     return result

@@ -89,7 +89,7 @@ class DenseConfig:
     min_views: int = 2
     """A stereo point is kept when this many distinct stereo pairs (itself included) measure the same depth
     (see ``consistency_px``)."""
-    consistency_px: float = 1.0
+    consistency_px: float = 1.5
     """Two pairs agree on a point when their depths differ by at most this many pixels of disparity (of both
     pairs' depth uncertainty summed): tolerant where stereo is imprecise (short baseline, far), strict where it
     is precise."""

@@ -262,9 +262,11 @@ def stereo_pair_disparity(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarra
     # end, where the scanned surface is, and give up the far background rather than the facade.
     d_min = max(d_min, d_max - n_disp)
     bs = cfg.block_size
+    # 3-way SGBM: on demo2 faster than the 5-direction mode and 2 points more complete at 5 cm (8-direction HH:
+    # as complete as 5-direction, twice the time).
     sgbm = cv2.StereoSGBM_create(minDisparity=d_min, numDisparities=n_disp, blockSize=bs, P1=8 * 3 * bs * bs,
                                  P2=32 * 3 * bs * bs, disp12MaxDiff=1, uniquenessRatio=cfg.uniqueness_ratio,
-                                 speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
+                                 speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     gl = cv2.cvtColor(rect[0][0], cv2.COLOR_RGB2GRAY)
     gr = cv2.cvtColor(rect[1][0], cv2.COLOR_RGB2GRAY)
     disp16 = sgbm.compute(gl, gr)
@@ -485,13 +487,17 @@ def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int = 16, blo
 def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, progress=None) -> dict:
     """Dense, fused, coloured cloud with normals into ``out_ply``; returns a summary.
 
-    ``view_groups``: the views of each SfM model; stereo pairs are formed within a model only.
+    ``view_groups``: the views of each SfM model; stereo pairs are formed within a model only, and each model's
+    points are fused on their own and written one model after the other (``model_points`` of the summary: how
+    many of each, in the order of ``view_groups``), since the models are placed independently.
     """
     import cv2
 
     from swarmscan.recon.ply import write_points_ply
 
-    view_groups = [g for g in view_groups if len(g) >= 2]
+    n_models = len(view_groups)
+    model_index = [k for k, g in enumerate(view_groups) if len(g) >= 2]
+    view_groups = [view_groups[k] for k in model_index]
     if not view_groups:
         raise ReconstructionError("dense: fewer than 2 registered views with sparse points")
     jobs = [(g, i, j) for g in view_groups for i, j in select_stereo_pairs(g, cfg)]
@@ -527,7 +533,7 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
         pd, colors = stereo_pair_disparity(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
         p, c, nrm = pair_points(pd, colors, with_normals=True)
         pair_maps.append(pd)
-        pair_pts.append(p)
+        pair_pts.append(p.astype(np.float32))
         pair_cols.append(c)
         pair_nrm.append(nrm.astype(np.float32))
         group_of.append(gid[id(g)])
@@ -535,16 +541,20 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
             progress(n_done + 1, len(jobs))
     raw = int(sum(len(p) for p in pair_pts))
     t1 = time.perf_counter()
-    fuser = VoxelFuser(voxel)
     group_of_arr = np.array(group_of)
     kept = 0
+    parts = []
+    model_points = [0] * n_models
     for k in range(len(view_groups)):
         idx = np.flatnonzero(group_of_arr == k)  # models are placed independently: never cross-check them
         checked = consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg)
+        fuser = VoxelFuser(voxel)
         for a, (keep, refined) in zip(idx, checked, strict=True):
             kept += int(keep.sum())
             fuser.add(refined[keep], pair_cols[a][keep], pair_maps[a].centre, pair_nrm[a][keep])
-    pts, cols, vdir, normals = fuser.result(1, with_normals=True)
+        parts.append(fuser.result(1, with_normals=True))
+        model_points[model_index[k]] = len(parts[-1][0])
+    pts, cols, vdir, normals = (np.concatenate([part[a] for part in parts]) for a in range(4))
     t2 = time.perf_counter()
     if len(pts) < 100:
         raise ReconstructionError(f"dense: only {len(pts)} consistent points after fusion (stereo found no "
@@ -559,4 +569,4 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
              "(voxel %.3f m); stereo %.1f s, consistency %.1f s, normals %.1f s", len(jobs), len(view_groups), raw,
              kept, cfg.min_views, len(pts), voxel, t1 - t0, t2 - t1, time.perf_counter() - t2)
     return {"stereo_pairs": len(jobs), "raw_points": raw, "consistent_points": kept, "fused_points": int(len(pts)),
-            "voxel_m": voxel}
+            "model_points": model_points, "voxel_m": voxel}

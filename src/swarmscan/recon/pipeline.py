@@ -177,10 +177,12 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
         return {"text_model": str(paths.model_text)}
 
     def do_dense() -> dict:
-        groups = [dense.views_from_model(m, images().image_root) for m in sfm.model_dirs(paths.out.sparse)]
+        mdirs = sfm.model_dirs(paths.out.sparse)
+        groups = [dense.views_from_model(m, images().image_root) for m in mdirs]
         paths.out.dense.mkdir(parents=True, exist_ok=True)
         with progress("stereo pairs") as update:
             summary = dense.densify(groups, cfg.dense, paths.fused, progress=update)
+        summary["models"] = [m.name for m in mdirs]  # fused.ply holds model_points[k] points of each, in order
         atomic_write_json(paths.out.dense / "summary.json", summary)
         return summary
 
