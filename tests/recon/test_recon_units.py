@@ -159,3 +159,21 @@ def test_matcher_choice_follows_what_is_known():
     cfg.matching.matcher = "pose"
     with pytest.raises(ReconstructionError, match="needs estimated poses"):
         choose_matcher(images(20, False), cfg)
+
+
+def test_fusion_merging_rows_midway_changes_nothing():
+    from swarmscan.recon.dense import VoxelFuser
+
+    rng = np.random.default_rng(1)
+    clouds = [(rng.uniform(0, 1, (3000, 3)), rng.integers(0, 255, (3000, 3)).astype(np.uint8),
+               rng.normal(0, 0.1, (3000, 3)) + [0, -1, 0]) for _ in range(4)]
+    plain, merged = VoxelFuser(0.1), VoxelFuser(0.1)
+    for k, (p, c, n) in enumerate(clouds):
+        plain.add(p, c, np.array([0.5, -3, 0.5]), n)
+        merged.add(p, c, np.array([0.5, -3, 0.5]), n)
+        if k == 1:
+            merged._merge()
+    a, b = plain.result(3, with_normals=True), merged.result(3, with_normals=True)
+    assert len(a[0]) > 100
+    for x, y in zip(a, b, strict=True):
+        assert np.allclose(x, y)

@@ -330,7 +330,14 @@ def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, 
 
 def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig,
                       ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Multi-view geometric consistency of the pairs' points; returns per pair (kept mask, refined points).
+    """Multi-view geometric consistency of the pairs' points, per pair (kept mask, refined points); see
+    :func:`iter_consistent_points`."""
+    return list(iter_consistent_points(pairs, points, cfg))
+
+
+def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig):
+    """Multi-view geometric consistency of the pairs' points; yields per pair (kept mask, refined points), one
+    pair at a time so that the caller can fuse them as they come.
 
     A point of pair p is confirmed by another pair q when, projected into q's rectified reference view, its
     depth agrees with the depth q measured at that pixel within ``consistency_px`` pixels of disparity of
@@ -341,13 +348,12 @@ def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg:
     itself included) are moved along their own ray to the precision-weighted mean depth of all confirming
     pairs, which averages out the independent disparity noise.
     """
-    out = []
     n = len(pairs)
     probe = [pts[:: max(1, len(pts) // 200)] for pts in points]
     for a in range(n):
         pa, pts = pairs[a], points[a]
         if len(pts) == 0:
-            out.append((np.zeros(0, bool), pts))
+            yield np.zeros(0, bool), pts
             continue
         z_a = (pts - pa.centre) @ pa.R_rect_world[2]
         sig_a = pa.depth_sigma(z_a)
@@ -373,8 +379,7 @@ def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg:
         z_new = z_a + dz_sum / w_sum
         ray = pts - pa.centre
         refined = pa.centre + ray * (z_new / z_a)[:, None]
-        out.append((keep, refined))
-    return out
+        yield keep, refined
 
 
 def _voxel_keys(pts: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -390,14 +395,18 @@ def _aggregate(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 class VoxelFuser:
-    """Streaming fusion: each stereo cloud is reduced to one row per voxel (sums, count) as it arrives, so
-    memory follows the number of voxels, not the number of raw stereo points."""
+    """Streaming fusion: each stereo cloud is reduced to one row per voxel (sums, count) as it arrives, and the
+    rows are merged per voxel whenever they have doubled, so memory follows the number of voxels, not the
+    number of raw stereo points or of clouds."""
 
     def __init__(self, voxel_m: float):
         self.voxel_m = float(voxel_m)
         self._keys: list[np.ndarray] = []
         self._sums: list[np.ndarray] = []
         self._counts: list[np.ndarray] = []
+        self._support: list[np.ndarray] = []
+        self._rows = 0
+        self._rows_merged = 0
         self.raw_points = 0
 
     def add(self, pts: np.ndarray, cols: np.ndarray, centre: np.ndarray, normals: np.ndarray | None = None) -> None:
@@ -420,7 +429,24 @@ class VoxelFuser:
         self._keys.append(k)
         self._sums.append(sm)
         self._counts.append(cnt)
+        self._support.append(np.ones(len(k)))  # one row per cloud and voxel: support = distinct clouds
+        self._rows += len(k)
         self.raw_points += len(p)
+        if self._rows > max(500000, 2 * self._rows_merged):
+            self._merge()
+
+    def _merge(self) -> None:
+        """All rows into one per voxel (sums, counts and supports added)."""
+        if len(self._keys) <= 1:
+            return
+        uniq, inv = np.unique(np.concatenate(self._keys), return_inverse=True)
+        s_all = np.concatenate(self._sums)
+        self._sums = [np.stack([np.bincount(inv, weights=s_all[:, a], minlength=len(uniq))
+                                for a in range(s_all.shape[1])], 1)]
+        self._counts = [np.bincount(inv, weights=np.concatenate(self._counts), minlength=len(uniq))]
+        self._support = [np.bincount(inv, weights=np.concatenate(self._support), minlength=len(uniq))]
+        self._keys = [uniq]
+        self._rows = self._rows_merged = len(uniq)
 
     def result(self, min_views: int, with_normals: bool = False):
         """Points (K, 3), colours (K, 3) uint8 and mean unit view directions (K, 3) (point -> camera) of the
@@ -429,11 +455,8 @@ class VoxelFuser:
         if not self._keys:
             empty = (np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3)))
             return empty + (np.zeros((0, 3)),) if with_normals else empty
-        uniq, inv = np.unique(np.concatenate(self._keys), return_inverse=True)
-        support = np.bincount(inv, minlength=len(uniq))  # one row per cloud and voxel: rows = distinct clouds
-        s_all = np.concatenate(self._sums)
-        c_all = np.bincount(inv, weights=np.concatenate(self._counts), minlength=len(uniq))
-        tot = np.stack([np.bincount(inv, weights=s_all[:, a], minlength=len(uniq)) for a in range(s_all.shape[1])], 1)
+        self._merge()
+        tot, c_all, support = self._sums[0], self._counts[0], self._support[0]
         keep = support >= min_views
         tot, c_all = tot[keep], c_all[keep]
         out_p = tot[:, 0:3] / c_all[:, None]
@@ -547,7 +570,7 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
     model_points = [0] * n_models
     for k in range(len(view_groups)):
         idx = np.flatnonzero(group_of_arr == k)  # models are placed independently: never cross-check them
-        checked = consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg)
+        checked = iter_consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg)
         fuser = VoxelFuser(voxel)
         for a, (keep, refined) in zip(idx, checked, strict=True):
             kept += int(keep.sum())
