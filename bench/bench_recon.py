@@ -97,7 +97,8 @@ def full_chain(run: Path, work: Path, args) -> None:
         print(f"  dense: accuracy median {d['accuracy_median_m'] * 100:.2f} cm, "
               f"p90 {d['accuracy_p90_m'] * 100:.2f} cm; "
               f"completeness 2/5/10 cm {d['completeness_2cm']:.1%} / {d['completeness_5cm']:.1%} / "
-              f"{d['completeness_10cm']:.1%}; F 5 cm {d['fscore_5cm']:.1%}")
+              f"{d['completeness_10cm']:.1%}; F 5 cm {d['fscore_5cm']:.1%}; "
+              f"completeness 5 cm of the surface seen by 2+ cameras {d.get('completeness_seen_5cm', float('nan')):.1%}")
 
 
 def main() -> int:
