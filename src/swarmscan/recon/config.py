@@ -38,6 +38,42 @@ class MatchingConfig:
 
 
 @dataclass
+class MergeConfig:
+    """Merging models of one mapping run that share registered images (see ``recon/merge.py``)."""
+
+    enabled: bool = True
+    """Merge models that share images before placing them in the mission frame. Each model placed on its own
+    by its priors is misplaced by the priors' drift (15-25 cm on demo2); the shared images tie the parts
+    together to about a centimetre."""
+    min_shared_images: int = 2
+    """Fewest images registered in both models for a merge: two cameras with full poses already determine the
+    similarity (one would leave the scale to its 3D points alone)."""
+    min_common_points: int = 20
+    """The similarity is estimated robustly from common tracks (3D points of both models seen by one keypoint
+    of a shared image) plus the shared camera centres when at least this many agree; with fewer, from the
+    shared cameras' poses alone."""
+    max_error_depth_ratio: float = 0.01
+    """RANSAC inlier threshold of the similarity, as a fraction of the target model's median camera-to-point
+    distance (4 cm at 4 m: triangulation noise of the two models, not their misplacement)."""
+    max_camera_residual_depth_ratio: float = 0.02
+    """The merge is refused when any shared camera centre stays farther from its twin than this fraction of the
+    median scene depth after the similarity (8 cm at 4 m, well under the priors' drift a merge is to remove;
+    demo2's shared cameras agree to 3.6 cm): the models disagree about that image (a wrong registration), and
+    merging would bend both."""
+    max_camera_residual_deg: float = 2.0
+    """The merge is refused when any shared camera's orientations in the two models differ by more than this
+    after the similarity, degrees."""
+    point_merge_depth_ratio: float = 0.02
+    """A source point is fused with the target point seen by the same keypoint of a shared image when they lie
+    within this fraction of the median scene depth after the similarity; farther, the source point keeps
+    only its other observations."""
+    ba_loss_scale_px: float = 1.0
+    """Scale of the Cauchy loss on reprojections in the merged model's bundle adjustment, pixels (0: squared
+    loss). Robust because wrong fused points and the parts' few bad observations would bend the cameras
+    near them."""
+
+
+@dataclass
 class MappingConfig:
     """Structure from motion."""
 
@@ -66,6 +102,9 @@ class MappingConfig:
     """With priors, every model of at least this many images is kept (all are in the mission frame)."""
     min_registered_fraction: float = 0.3
     """Below this fraction of registered images the mapping stage fails (images do not overlap)."""
+    merge: MergeConfig = field(default_factory=MergeConfig)
+    """Merging of models that share images, before their alignment to the priors (part of the stage's
+    settings, so a change reruns mapping)."""
 
 
 @dataclass

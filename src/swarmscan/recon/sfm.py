@@ -11,7 +11,7 @@ import json
 import logging
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -252,7 +252,7 @@ class MappingResult:
     num_points: int
     """Sparse 3D points."""
     num_models: int
-    """Models produced (only the largest is kept)."""
+    """Models the mapper produced (before merging those that share images)."""
     aligned_to_priors: bool
     """Whether the models were put into the mission frame with the pose priors."""
     mean_reproj_error_px: float
@@ -263,6 +263,9 @@ class MappingResult:
     """Models written (``sparse/0``, ``sparse/1``, ...), all in the mission frame when priors exist."""
     num_registered_largest: int = 0
     """Images in the largest model."""
+    merges: list = field(default_factory=list)
+    """One report per merge of two models that shared images (``merge.MergeReport.to_dict``): shared images,
+    the similarity's scale and inliers, the shared cameras' residuals after it, the bundle adjustment."""
 
 
 def _map_once(pycolmap, mapper: str, images: ImageSet, db_path: Path, out: Path, cfg: ReconConfig) -> dict:
@@ -289,6 +292,24 @@ def model_dirs(sparse_dir: Path) -> list[Path]:
     d = Path(sparse_dir)
     return sorted((p for p in d.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name)) \
         if d.is_dir() else []
+
+
+def _merge_shared(pycolmap, models: dict, images: ImageSet, db_path: Path, cfg: ReconConfig,
+                  use_priors: bool) -> tuple[dict, list]:
+    """Models that share registered images merged into one (see ``recon/merge.py``), before any alignment
+    to the priors: the shared images place the parts relative to each other far better than the priors'
+    drift allows. Returns the models (by new index) and the merge reports."""
+    from swarmscan.recon.merge import merge_models
+
+    if len(models) < 2 or not cfg.mapping.merge.enabled:
+        return models, []
+    priors = []
+    if use_priors:
+        with pycolmap.Database.open(db_path) as db:
+            priors = list(db.read_all_pose_priors())
+    merged, reports = merge_models(list(models.values()), cfg.mapping.merge, priors,
+                                   refine_intrinsics(images, cfg), cfg.num_threads)
+    return dict(enumerate(merged)), reports
 
 
 def _kept_models(models: dict, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> tuple[list, int]:
@@ -334,17 +355,19 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
     sparse = model_dir.parent
     tmp = Path(tempfile.mkdtemp(prefix=".mapping.", dir=sparse))
     try:
-        best, best_n, used, n_models = None, 0, "", 0
+        best, best_n, used, n_models, best_merges = None, 0, "", 0, []
         for k, m in enumerate(tries):
             models = _map_once(pycolmap, m, images, db_path, tmp / f"{k}_{m}", cfg)
             if not models:
                 log.warning("mapping (%s): no model could be initialised", m)
                 continue
+            n_mapped = len(models)
+            models, merges = _merge_shared(pycolmap, models, images, db_path, cfg, use_priors)
             kept, n_reg = _kept_models(models, images, cfg, use_priors)
-            log.info("mapping (%s): %d model(s), %d kept, %d/%d images registered", m, len(models), len(kept),
-                     n_reg, n)
+            log.info("mapping (%s): %d model(s), %d after merging, %d kept, %d/%d images registered", m, n_mapped,
+                     len(models), len(kept), n_reg, n)
             if best is None or n_reg > best_n:
-                best, best_n, used, n_models = kept, n_reg, m, len(models)
+                best, best_n, used, n_models, best_merges = kept, n_reg, m, n_mapped, merges
             if best_n >= cfg.mapping.fallback_below_fraction * n:
                 break
         if not best:
@@ -366,7 +389,7 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
             d.rename(sparse / str(k))
         res = MappingResult(n, best_n, int(sum(r.num_points3D() for r in best)), n_models, use_priors,
                             float(best[0].compute_mean_reprojection_error()), used, len(best),
-                            best[0].num_reg_images())
+                            best[0].num_reg_images(), [r.to_dict() for r in best_merges])
         log.info("mapping: %d/%d images registered in %d model(s) (%s), %d points, reprojection %.2f px", best_n, n,
                  len(best), used, res.num_points, res.mean_reproj_error_px)
         return res

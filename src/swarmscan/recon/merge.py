@@ -1,0 +1,324 @@
+"""Merging SfM models that share images (COLMAP's model-merger idea, built from pycolmap's primitives).
+
+Why: when mapping splits a flight into several models, placing each model on its own by a similarity to
+its images' pose priors misplaces the parts relative to each other by the priors' drift (15-25 cm on a
+simulated flight), although each part is accurate to about a centimetre. Images registered in two models
+tie the models together far more precisely than the priors do: the similarity between the two models is
+estimated from what they share (the tracks seen in the shared images, and the shared cameras themselves),
+the models are merged into one, the merged model is bundle-adjusted (with the pose priors), and only then
+is it placed in the mission frame, by one similarity for all of it.
+
+pycolmap 4.2 exposes no model merger (``Reconstruction.merge`` / ``model_merger`` are C++/CLI only), but it
+exposes the pieces: ``estimate_sim3d_robust`` (LO-RANSAC), ``estimate_sim3d``, ``Reconstruction.transform``,
+``add_image_with_trivial_frame``, ``add_point3D`` / ``merge_points3D`` and the pose-prior bundle adjuster.
+Models of one mapping run come from one database, so an image has the same id and keypoints in every model.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from swarmscan.errors import ReconstructionError
+from swarmscan.recon.config import MergeConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class MergeReport:
+    """What one merge of a model into another did, and how well the two agreed."""
+
+    target_images: int
+    """Registered images of the model merged into (before the merge)."""
+    source_images: int
+    """Registered images of the model merged in."""
+    shared_images: list[str]
+    """Names of the images registered in both models."""
+    common_points: int
+    """3D points of the source model observed (through a shared image) by a 3D point of the target."""
+    inliers: int
+    """Correspondences (common points and shared camera centres) consistent with the similarity."""
+    method: str
+    """``tracks`` (robust similarity of common points and shared camera centres) or ``cameras`` (the shared
+    cameras' full poses alone, when too few common points)."""
+    scale: float
+    """Scale of the similarity target-from-source."""
+    camera_residuals_m: list[float]
+    """Distance of each shared camera centre of the source, mapped by the similarity, to the target's, in the
+    target's units (metres with priors)."""
+    camera_residuals_deg: list[float]
+    """Rotation angle between each shared camera's orientation in the two models after the similarity."""
+    merged_points: int = 0
+    """Source points fused with an existing target point (the rest were added as new points)."""
+    ba_reprojection_px: float = float("nan")
+    """Mean reprojection error of the merged model after its bundle adjustment."""
+    ba_prior_residual_m: float = float("nan")
+    """Median distance of the merged model's camera centres to their priors after the bundle adjustment
+    (before the final similarity placing the model in the mission frame), nan without priors."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class _Correspondences:
+    src: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(N, 3) source-model points."""
+    tgt: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(N, 3) target-model points."""
+
+
+def shared_image_ids(tgt, src) -> list[int]:
+    """Ids of images registered in both models (same database, so same id and same name)."""
+    ids = []
+    for tid, sid in tgt.find_common_reg_image_ids(src):
+        if tid != sid:  # pragma: no cover - models of one database always agree
+            raise ReconstructionError(f"merge: image {tgt.images[tid].name} has ids {tid} and {sid} in two models "
+                                      f"of one database")
+        ids.append(int(tid))
+    return ids
+
+
+def _common_points(tgt, src, shared: list[int]) -> _Correspondences:
+    """3D points of both models observed by the same keypoint of a shared image."""
+    pairs: dict[int, int] = {}
+    for iid in shared:
+        ti, si = tgt.images[iid], src.images[iid]
+        for idx, p2 in enumerate(si.points2D):
+            if not p2.has_point3D():
+                continue
+            q2 = ti.points2D[idx]
+            if q2.has_point3D():
+                pairs.setdefault(int(p2.point3D_id), int(q2.point3D_id))
+    if not pairs:
+        return _Correspondences()
+    s = np.array([src.points3D[k].xyz for k in pairs])
+    t = np.array([tgt.points3D[v].xyz for v in pairs.values()])
+    return _Correspondences(s, t)
+
+
+def _median_depth(rec) -> float:
+    """Median camera-to-point distance: the model's own length unit for tolerances."""
+    d = []
+    for im in rec.images.values():
+        if not im.has_pose:
+            continue
+        c = im.projection_center()
+        ids = [p.point3D_id for p in im.points2D if p.has_point3D()]
+        if ids:
+            xyz = np.array([rec.points3D[i].xyz for i in ids[::10]])
+            d.append(np.median(np.linalg.norm(xyz - c, axis=1)))
+    return float(np.median(d)) if d else 1.0
+
+
+def _camera_axes_correspondences(tgt, src, shared: list[int], depth: float) -> _Correspondences | None:
+    """Each shared camera's centre and three points along its axes, in both models.
+
+    Two cameras with full poses determine a similarity: the scale from the distance between their centres,
+    the rotation from their orientations. Points one scene depth along each camera axis (that depth scaled
+    into the source model by the centres' scale) encode the orientation for ``estimate_sim3d``.
+    """
+    cs = np.array([src.images[i].projection_center() for i in shared])
+    ct = np.array([tgt.images[i].projection_center() for i in shared])
+    ds, dt = np.linalg.norm(cs - cs.mean(0), axis=1).sum(), np.linalg.norm(ct - ct.mean(0), axis=1).sum()
+    if len(shared) < 2 or ds < 1e-9 or dt < 1e-9:
+        return None
+    scale = dt / ds
+    s_pts, t_pts = [], []
+    for k, i in enumerate(shared):
+        Rs = src.images[i].cam_from_world().rotation.matrix()
+        Rt = tgt.images[i].cam_from_world().rotation.matrix()
+        s_pts.append(cs[k])
+        t_pts.append(ct[k])
+        for axis in range(3):
+            s_pts.append(cs[k] + depth / scale * Rs[axis])
+            t_pts.append(ct[k] + depth * Rt[axis])
+    return _Correspondences(np.array(s_pts), np.array(t_pts))
+
+
+def _camera_residuals(tgt, src, shared: list[int], sim) -> tuple[list[float], list[float]]:
+    """Shared cameras after the similarity: centre distances (target units) and rotation angles (degrees)."""
+    R_sim = sim.rotation.matrix()
+    pos, ang = [], []
+    for i in shared:
+        c = sim.matrix() @ np.append(src.images[i].projection_center(), 1.0)
+        pos.append(float(np.linalg.norm(c - tgt.images[i].projection_center())))
+        # cam_from_tgt = cam_from_src * src_from_tgt: rotation R_src R_sim^T
+        Rs = src.images[i].cam_from_world().rotation.matrix() @ R_sim.T
+        Rt = tgt.images[i].cam_from_world().rotation.matrix()
+        ang.append(float(np.degrees(Rotation.from_matrix(Rs @ Rt.T).magnitude())))
+    return pos, ang
+
+
+def estimate_similarity(tgt, src, cfg: MergeConfig):
+    """Similarity target-from-source from what the models share, with its report; None when they share too
+    little or do not agree (then they stay apart)."""
+    import pycolmap
+
+    shared = shared_image_ids(tgt, src)
+    if len(shared) < cfg.min_shared_images:
+        return None, None
+    depth = _median_depth(tgt)
+    common = _common_points(tgt, src, shared)
+    tol = cfg.max_error_depth_ratio * depth
+    sim, inliers, method = None, 0, ""
+    if len(common.src) >= cfg.min_common_points:
+        cs = np.array([src.images[i].projection_center() for i in shared])
+        ct = np.array([tgt.images[i].projection_center() for i in shared])
+        ransac = pycolmap.RANSACOptions()
+        ransac.max_error = tol
+        ransac.random_seed = 0
+        res = pycolmap.estimate_sim3d_robust(np.vstack([common.src, cs]), np.vstack([common.tgt, ct]), ransac)
+        if res is not None:
+            sim, inliers, method = res["tgt_from_src"], int(res["num_inliers"]), "tracks"
+    if sim is None:
+        axes = _camera_axes_correspondences(tgt, src, shared, depth)
+        if axes is not None:
+            sim = pycolmap.estimate_sim3d(axes.src, axes.tgt)
+            inliers, method = len(shared), "cameras"
+    if sim is None:
+        log.info("merge: models of %d and %d images share %d image(s) but no similarity could be estimated; "
+                 "kept apart", tgt.num_reg_images(), src.num_reg_images(), len(shared))
+        return None, None
+    pos, ang = _camera_residuals(tgt, src, shared, sim)
+    report = MergeReport(tgt.num_reg_images(), src.num_reg_images(), [tgt.images[i].name for i in shared],
+                         len(common.src), inliers, method, float(sim.scale), pos, ang)
+    if method == "tracks" and inliers < cfg.min_common_points:
+        log.warning("merge: only %d of %d correspondences agree on a similarity; models kept apart", inliers,
+                    len(common.src) + len(shared))
+        return None, report
+    if max(pos) > cfg.max_camera_residual_depth_ratio * depth or max(ang) > cfg.max_camera_residual_deg:
+        log.warning("merge: the shared cameras disagree after the similarity (worst %.3f m, %.2f deg; limits "
+                    "%.3f m, %.2f deg); models kept apart", max(pos), max(ang),
+                    cfg.max_camera_residual_depth_ratio * depth, cfg.max_camera_residual_deg)
+        return None, report
+    return sim, report
+
+
+def merge_into(tgt, src, sim, point_merge_dist: float):
+    """A new model: ``tgt`` with ``src`` (mapped by ``sim``) added; points seen by the same keypoint of a shared
+    image are fused when they lie within ``point_merge_dist`` (else the source track keeps only the new
+    observations). Returns (model, number of fused points)."""
+    import pycolmap
+
+    merged = pycolmap.Reconstruction(tgt)
+    moved = pycolmap.Reconstruction(src)
+    moved.transform(sim)
+    for cid, cam in moved.cameras.items():
+        if not merged.exists_camera(cid):
+            merged.add_camera_with_trivial_rig(cam)
+    for iid, im in moved.images.items():
+        if not im.has_pose or merged.exists_image(iid):
+            continue
+        if im.frame_id != iid:  # pragma: no cover - single-camera rigs: frame id = image id
+            raise ReconstructionError(f"merge: image {im.name} is not in a trivial frame; rigs are not merged")
+        kp = np.array([p.xy for p in im.points2D], float).reshape(-1, 2)
+        new = pycolmap.Image(name=im.name, keypoints=kp, camera_id=im.camera_id, image_id=iid)
+        merged.add_image_with_trivial_frame(new, im.cam_from_world())
+    n_fused = 0
+    for p in moved.points3D.values():
+        fresh, existing = [], []
+        for el in p.track.elements:
+            q = merged.images[el.image_id].points2D[el.point2D_idx]
+            if q.has_point3D():
+                existing.append(int(q.point3D_id))
+            else:
+                fresh.append(pycolmap.TrackElement(el.image_id, el.point2D_idx))
+        close = [e for e in dict.fromkeys(existing)
+                 if np.linalg.norm(merged.points3D[e].xyz - p.xyz) <= point_merge_dist]
+        if not fresh or (len(fresh) < 2 and not close):
+            continue  # nothing new, or a single observation that cannot stand as a track of its own
+        pid = merged.add_point3D(p.xyz, pycolmap.Track(fresh), p.color)
+        for e in close:
+            if merged.exists_point3D(e) and e != pid:
+                pid = merged.merge_points3D(pid, e)
+                n_fused += 1
+    return merged, n_fused
+
+
+def bundle_adjust(rec, pose_priors: list, refine_intrinsics: bool, num_threads: int, loss_scale_px: float) -> None:
+    """Bundle adjustment of a merged model, with the position priors when there are any (they keep its scale and
+    place, as in incremental mapping; the seam between the parts is closed by the reprojections).
+
+    The reprojections get a Cauchy loss: a fused point of a wrong match, or the few bad observations a model
+    brings along, would otherwise bend the cameras near them (on demo2 one camera stayed 14 cm off with a
+    squared loss, 2.7 cm with Cauchy at 1 px)."""
+    import pycolmap
+
+    opts = pycolmap.BundleAdjustmentOptions()
+    if loss_scale_px > 0:
+        opts.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
+        opts.ceres.loss_function_scale = loss_scale_px
+    opts.refine_focal_length = refine_intrinsics
+    opts.refine_extra_params = refine_intrinsics
+    opts.refine_principal_point = False
+    opts.ceres.solver_options.num_threads = num_threads
+    config = pycolmap.BundleAdjustmentConfig()
+    for iid in rec.reg_image_ids():
+        config.add_image(iid)
+    data_ids = {im.data_id for im in rec.images.values() if im.has_pose}
+    priors = [p for p in pose_priors if p.corr_data_id in data_ids]
+    if len(priors) >= 3:
+        prior_opts = pycolmap.PosePriorBundleAdjustmentOptions()
+        ba = pycolmap.create_pose_prior_bundle_adjuster(opts, prior_opts, config, priors, rec)
+    else:
+        config.fix_gauge(pycolmap.BundleAdjustmentGauge.THREE_POINTS)
+        ba = pycolmap.create_default_bundle_adjuster(opts, config, rec)
+    ba.solve()
+    rec.update_point_3d_errors()
+
+
+def _prior_residual(rec, pose_priors: list) -> float:
+    by_data = {}
+    for p in pose_priors:
+        by_data[p.corr_data_id] = np.asarray(p.position, float)
+    d = [np.linalg.norm(im.projection_center() - by_data[im.data_id]) for im in rec.images.values()
+         if im.has_pose and im.data_id in by_data]
+    return float(np.median(d)) if d else float("nan")
+
+
+def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intrinsics: bool = False,
+                 num_threads: int = 1) -> tuple[list, list[MergeReport]]:
+    """Greedily merge models that share images, largest first; returns the models (merged ones replaced by
+    their union, the rest unchanged, largest first) and one report per merge.
+
+    Each merge is bundle-adjusted at once, so the next merge starts from a consistent model.
+    """
+    remaining = sorted(models, key=lambda r: r.num_reg_images(), reverse=True)
+    reports: list[MergeReport] = []
+    if not cfg.enabled or len(remaining) < 2:
+        return remaining, reports
+    out = []
+    while remaining:
+        tgt = remaining.pop(0)
+        changed = True
+        while changed:
+            changed = False
+            for k, src in enumerate(remaining):
+                sim, rep = estimate_similarity(tgt, src, cfg)
+                if sim is None:
+                    continue
+                tol = cfg.point_merge_depth_ratio * _median_depth(tgt)
+                merged, rep.merged_points = merge_into(tgt, src, sim, tol)
+                bundle_adjust(merged, pose_priors, refine_intrinsics, num_threads, cfg.ba_loss_scale_px)
+                rep.ba_reprojection_px = float(merged.compute_mean_reprojection_error())
+                rep.ba_prior_residual_m = _prior_residual(merged, pose_priors)
+                log.info("merge: model of %d images merged into one of %d via %d shared image(s) (%s, %d inliers "
+                         "of %d common points): shared cameras %s m, %s deg after the similarity (scale %.4f); "
+                         "%d points fused; after bundle adjustment %d images, reprojection %.2f px, median "
+                         "distance to priors %.3f m", rep.source_images, rep.target_images, len(rep.shared_images),
+                         rep.method, rep.inliers, rep.common_points,
+                         ", ".join(f"{v:.3f}" for v in rep.camera_residuals_m),
+                         ", ".join(f"{v:.2f}" for v in rep.camera_residuals_deg), rep.scale, rep.merged_points,
+                         merged.num_reg_images(), rep.ba_reprojection_px, rep.ba_prior_residual_m)
+                reports.append(rep)
+                tgt = merged
+                remaining.pop(k)
+                changed = True
+                break
+        out.append(tgt)
+    return sorted(out, key=lambda r: r.num_reg_images(), reverse=True), reports

@@ -1,0 +1,117 @@
+"""Merging of SfM models that share images, on a synthetic scene whose truth is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pycolmap = pytest.importorskip("pycolmap")
+
+from swarmscan.recon.config import MergeConfig  # noqa: E402
+from swarmscan.recon.merge import estimate_similarity, merge_models  # noqa: E402
+
+W, H, F = 640, 480, 320.0
+
+
+def _scene(n_cams: int = 12, seed: int = 0):
+    """A textured wall (points on y = 0, with relief) seen by a row of cameras 4 m in front of it."""
+    rng = np.random.default_rng(seed)
+    pts = np.column_stack([rng.uniform(-3, 3 + 0.8 * n_cams, 3000), rng.normal(0, 0.15, 3000),
+                           rng.uniform(0, 4, 3000)])
+    R_cam_from_world = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # looks along +y, z up
+    centres = np.column_stack([0.8 * np.arange(n_cams), np.full(n_cams, -4.0), 2.0 + 0.2 * np.sin(np.arange(n_cams))])
+    return pts, [(R_cam_from_world, c) for c in centres], rng
+
+
+def _model(pts, cams, ids, rng, noise_px: float = 0.2):
+    """A pycolmap model of the cameras ``ids`` (image id = index + 1) and every point two of them see."""
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(camera_id=1, model="PINHOLE", width=W, height=H,
+                                                    params=[F, F, W / 2, H / 2]))
+    obs: dict[int, list] = {}
+    for i in ids:
+        R, c = cams[i]
+        xc = (pts - c) @ R.T
+        uv = F * xc[:, :2] / xc[:, 2:3] + [W / 2, H / 2]
+        vis = np.flatnonzero((xc[:, 2] > 0.5) & (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H))
+        # every image keeps the same keypoints (the database's), whichever model it is in
+        kp = uv[vis] + np.random.default_rng(100 + i).normal(0, noise_px, (len(vis), 2))
+        im = pycolmap.Image(name=f"im{i:03d}.jpg", keypoints=kp, camera_id=1, image_id=i + 1)
+        rec.add_image_with_trivial_frame(im, pycolmap.Rigid3d(pycolmap.Rotation3d(R), -R @ c))
+        for k, p in enumerate(vis):
+            obs.setdefault(int(p), []).append(pycolmap.TrackElement(i + 1, k))
+    for p, els in obs.items():
+        if len(els) >= 2:
+            rec.add_point3D(pts[p], pycolmap.Track(els))
+    return rec
+
+
+def _random_sim3(seed: int = 3):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=4)
+    return pycolmap.Sim3d(1.7, pycolmap.Rotation3d(q / np.linalg.norm(q)), rng.normal(0, 5, 3))
+
+
+def _centres(rec) -> dict[str, np.ndarray]:
+    return {im.name: im.projection_center() for im in rec.images.values() if im.has_pose}
+
+
+def test_models_sharing_two_images_merge_onto_the_truth():
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 8), rng)  # images 6 and 7 are in both models; the first is the larger
+    b = _model(pts, cams, range(6, 12), rng)
+    b.transform(_random_sim3())  # the second model lives in a frame of its own
+    merged, reports = merge_models([b, a], MergeConfig(), pose_priors=[])
+    assert len(merged) == 1 and len(reports) == 1
+    rep = reports[0]
+    assert sorted(rep.shared_images) == ["im006.jpg", "im007.jpg"]
+    assert rep.method == "tracks" and rep.common_points > 100
+    assert rep.scale == pytest.approx(1 / 1.7, rel=1e-3)
+    assert max(rep.camera_residuals_m) < 0.01 and max(rep.camera_residuals_deg) < 0.2
+    model = merged[0]
+    assert model.num_reg_images() == 12
+    got = np.array([_centres(model)[f"im{i:03d}.jpg"] for i in range(12)])
+    true = np.array([c for _, c in cams])
+    # without priors the bundle adjustment may move the whole model (gauge); its shape must be the truth's
+    to_truth = pycolmap.estimate_sim3d(got, true)
+    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    assert err.max() < 0.01  # metres, on a 4 m scene
+    assert to_truth.scale == pytest.approx(1.0, abs=0.03)
+    assert model.compute_mean_reprojection_error() < 0.5
+
+
+def test_two_shared_cameras_alone_determine_the_similarity():
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 8), rng, noise_px=0.0)
+    b = _model(pts, cams, range(6, 12), rng, noise_px=0.0)
+    truth = _random_sim3()
+    b.transform(truth)
+    sim, rep = estimate_similarity(a, b, MergeConfig(min_common_points=10**9))  # no tracks: poses only
+    assert rep.method == "cameras"
+    assert sim.scale == pytest.approx(1 / 1.7, rel=1e-6)
+    assert np.allclose(sim.matrix(), truth.inverse().matrix(), atol=1e-6)
+
+
+def test_models_without_shared_images_stay_apart():
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 6), rng)
+    b = _model(pts, cams, range(6, 12), rng)
+    b.transform(_random_sim3())
+    before = _centres(b)
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
+    assert len(merged) == 2 and reports == []
+    after = _centres(merged[1])
+    assert all(np.allclose(before[n], after[n]) for n in before)
+
+
+def test_disagreeing_models_are_not_merged():
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 8), rng)
+    b = _model(pts, cams, range(6, 12), rng)
+    # one of the two shared images is registered wrongly in the second model: 40 cm off its points
+    im = b.images[7 + 1]
+    R = im.cam_from_world().rotation.matrix()
+    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
+                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
+    assert len(merged) == 2 and reports == []
