@@ -23,6 +23,15 @@ def _scene(n_cams: int = 12, seed: int = 0):
     return pts, [(R_cam_from_world, c) for c in centres], rng
 
 
+def _visible(pts, cams, i):
+    """Indices of the points camera ``i`` sees (its keypoints, in order) and their pixels."""
+    R, c = cams[i]
+    xc = (pts - c) @ R.T
+    uv = F * xc[:, :2] / xc[:, 2:3] + [W / 2, H / 2]
+    vis = np.flatnonzero((xc[:, 2] > 0.5) & (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H))
+    return vis, uv
+
+
 def _model(pts, cams, ids, rng, noise_px: float = 0.2):
     """A pycolmap model of the cameras ``ids`` (image id = index + 1) and every point two of them see."""
     rec = pycolmap.Reconstruction()
@@ -31,9 +40,7 @@ def _model(pts, cams, ids, rng, noise_px: float = 0.2):
     obs: dict[int, list] = {}
     for i in ids:
         R, c = cams[i]
-        xc = (pts - c) @ R.T
-        uv = F * xc[:, :2] / xc[:, 2:3] + [W / 2, H / 2]
-        vis = np.flatnonzero((xc[:, 2] > 0.5) & (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H))
+        vis, uv = _visible(pts, cams, i)
         # every image keeps the same keypoints (the database's), whichever model it is in
         kp = uv[vis] + np.random.default_rng(100 + i).normal(0, noise_px, (len(vis), 2))
         im = pycolmap.Image(name=f"im{i:03d}.jpg", keypoints=kp, camera_id=1, image_id=i + 1)
@@ -113,5 +120,33 @@ def test_disagreeing_models_are_not_merged():
     R = im.cam_from_world().rotation.matrix()
     b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
                                                                           -R @ (cams[7][1] + [0, 0, 0.4])))
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
+    assert len(merged) == 2 and reports == []
+
+
+def test_models_without_shared_images_are_bridged_by_their_matches():
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 7), rng)
+    b = _model(pts, cams, range(7, 12), rng)
+    b.transform(_random_sim3())
+    # the database's verified matches between the last images of the first part and the second part
+    matches = {}
+    for i in range(4, 7):
+        for j in range(7, 10):
+            vi, vj = _visible(pts, cams, i)[0], _visible(pts, cams, j)[0]
+            common, ki, kj = np.intersect1d(vi, vj, return_indices=True)
+            if len(common) >= 15:
+                matches[(i + 1, j + 1)] = np.column_stack([ki, kj])
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[], matches=matches)
+    assert len(merged) == 1 and len(reports) == 1
+    rep = reports[0]
+    assert len(rep.bridged_images) >= 2 and set(rep.bridged_images) == set(rep.shared_images)
+    assert max(rep.camera_residuals_m) < 0.02
+    got = np.array([_centres(merged[0])[f"im{i:03d}.jpg"] for i in range(12)])
+    true = np.array([c for _, c in cams])
+    to_truth = pycolmap.estimate_sim3d(got, true)
+    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    assert err.max() < 0.02
+    # without the matches they stay apart
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
     assert len(merged) == 2 and reports == []

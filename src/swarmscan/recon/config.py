@@ -67,6 +67,10 @@ class MergeConfig:
     """A source point is fused with the target point seen by the same keypoint of a shared image when they lie
     within this fraction of the median scene depth after the similarity; farther, the source point keeps
     only its other observations."""
+    min_bridge_matches: int = 30
+    """Models that share no registered image: an image of the smaller one is registered into the larger (PnP)
+    when at least this many of its keypoints are verified matches of the larger model's 3D points and as many
+    are PnP inliers (0: no bridging)."""
     ba_loss_scale_px: float = 1.0
     """Scale of the Cauchy loss on reprojections in the merged model's bundle adjustment, pixels (0: squared
     loss). Robust because wrong fused points and the parts' few bad observations would bend the cameras

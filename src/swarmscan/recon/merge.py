@@ -52,6 +52,9 @@ class MergeReport:
     target's units (metres with priors)."""
     camera_residuals_deg: list[float]
     """Rotation angle between each shared camera's orientation in the two models after the similarity."""
+    bridged_images: list[str] = field(default_factory=list)
+    """Images of the source registered into the target by their verified matches to the target's 3D points
+    (PnP), when the models shared no registered images: they are the shared images above."""
     merged_points: int = 0
     """Source points fused with an existing target point (the rest were added as new points)."""
     ba_reprojection_px: float = float("nan")
@@ -199,6 +202,75 @@ def estimate_similarity(tgt, src, cfg: MergeConfig):
     return sim, report
 
 
+def load_verified_matches(db_path, min_inliers: int = 15) -> dict[tuple[int, int], np.ndarray]:
+    """The database's geometrically verified matches: {(image_id1, image_id2): (M, 2) keypoint indices}."""
+    import pycolmap
+
+    with pycolmap.Database.open(db_path) as db:
+        ids, geoms = db.read_two_view_geometries()
+    out = {}
+    for pid, g in zip(ids, geoms, strict=True):
+        m = np.asarray(g.inlier_matches, np.int64).reshape(-1, 2)
+        if len(m) >= min_inliers:
+            out[tuple(int(v) for v in pycolmap.pair_id_to_image_pair(pid))] = m
+    return out
+
+
+def bridge_images(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: MergeConfig):
+    """``tgt`` extended by the images of ``src`` whose verified matches reach enough of ``tgt``'s 3D points,
+    each registered by robust PnP (``estimate_and_refine_absolute_pose``) and linked to those points; None when
+    fewer than ``min_shared_images`` such images. Why: models of one flight that share no registered image
+    may still see the same wall; these images become the shared images the similarity is estimated from."""
+    import pycolmap
+
+    tgt_reg = set(int(i) for i in tgt.reg_image_ids())
+    found = []
+    for iid in src.reg_image_ids():
+        iid = int(iid)
+        if iid in tgt_reg:
+            continue
+        corr: dict[int, int] = {}  # keypoint of the source image -> 3D point of the target
+        used: set[int] = set()
+        for (a, b), m in matches.items():
+            if a == iid and b in tgt_reg:
+                ks, kt, j = m[:, 0], m[:, 1], b
+            elif b == iid and a in tgt_reg:
+                ks, kt, j = m[:, 1], m[:, 0], a
+            else:
+                continue
+            pts2 = tgt.images[j].points2D
+            for k_s, k_t in zip(ks, kt, strict=True):
+                q = pts2[int(k_t)]
+                if q.has_point3D() and int(k_s) not in corr and int(q.point3D_id) not in used:
+                    corr[int(k_s)] = int(q.point3D_id)
+                    used.add(int(q.point3D_id))
+        if len(corr) < cfg.min_bridge_matches:
+            continue
+        im = src.images[iid]
+        keys = np.array(list(corr))
+        xy = np.array([im.points2D[int(k)].xy for k in keys], float)
+        xyz = np.array([tgt.points3D[corr[int(k)]].xyz for k in keys], float)
+        cam = tgt.cameras[im.camera_id] if tgt.exists_camera(im.camera_id) else src.cameras[im.camera_id]
+        res = pycolmap.estimate_and_refine_absolute_pose(xy, xyz, cam)
+        if res is None or int(res["num_inliers"]) < cfg.min_bridge_matches:
+            continue
+        found.append((iid, res["cam_from_world"], [(int(k), corr[int(k)]) for k, ok in
+                                                   zip(keys, res["inlier_mask"], strict=True) if ok]))
+    if len(found) < cfg.min_shared_images:
+        return None, []
+    ext = pycolmap.Reconstruction(tgt)
+    for iid, pose, links in found:
+        im = src.images[iid]
+        if not ext.exists_camera(im.camera_id):
+            ext.add_camera_with_trivial_rig(src.cameras[im.camera_id])
+        kp = np.array([p.xy for p in im.points2D], float).reshape(-1, 2)
+        ext.add_image_with_trivial_frame(pycolmap.Image(name=im.name, keypoints=kp, camera_id=im.camera_id,
+                                                        image_id=iid), pose)
+        for k, pid in links:
+            ext.add_observation(pid, pycolmap.TrackElement(iid, k))
+    return ext, [src.images[i].name for i, _, _ in found]
+
+
 def merge_into(tgt, src, sim, point_merge_dist: float):
     """A new model: ``tgt`` with ``src`` (mapped by ``sim``) added; points seen by the same keypoint of a shared
     image are fused when they lie within ``point_merge_dist`` (else the source track keeps only the new
@@ -282,11 +354,13 @@ def _prior_residual(rec, pose_priors: list) -> float:
 
 
 def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intrinsics: bool = False,
-                 num_threads: int = 1) -> tuple[list, list[MergeReport]]:
+                 num_threads: int = 1, matches: dict | None = None) -> tuple[list, list[MergeReport]]:
     """Greedily merge models that share images, largest first; returns the models (merged ones replaced by
     their union, the rest unchanged, largest first) and one report per merge.
 
-    Each merge is bundle-adjusted at once, so the next merge starts from a consistent model.
+    Models that share no registered image are bridged through ``matches`` (the database's verified matches,
+    see ``bridge_images``) when given. Each merge is bundle-adjusted at once, so the next merge starts from a
+    consistent model.
     """
     remaining = sorted(models, key=lambda r: r.num_reg_images(), reverse=True)
     reports: list[MergeReport] = []
@@ -299,14 +373,24 @@ def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intri
         while changed:
             changed = False
             for k, src in enumerate(remaining):
+                base, bridged = tgt, []
                 sim, rep = estimate_similarity(tgt, src, cfg)
+                if sim is None and rep is None and matches and cfg.min_bridge_matches > 0:
+                    ext, bridged = bridge_images(tgt, src, matches, cfg)
+                    if ext is not None:
+                        base = ext
+                        sim, rep = estimate_similarity(ext, src, cfg)
                 if sim is None:
                     continue
-                tol = cfg.point_merge_depth_ratio * _median_depth(tgt)
-                merged, rep.merged_points = merge_into(tgt, src, sim, tol)
+                rep.bridged_images = bridged
+                tol = cfg.point_merge_depth_ratio * _median_depth(base)
+                merged, rep.merged_points = merge_into(base, src, sim, tol)
                 bundle_adjust(merged, pose_priors, refine_intrinsics, num_threads, cfg.ba_loss_scale_px)
                 rep.ba_reprojection_px = float(merged.compute_mean_reprojection_error())
                 rep.ba_prior_residual_m = _prior_residual(merged, pose_priors)
+                if bridged:
+                    log.info("merge: the models shared no image; %d image(s) of the smaller registered into the "
+                             "larger by their matches to its points: %s", len(bridged), ", ".join(bridged))
                 log.info("merge: model of %d images merged into one of %d via %d shared image(s) (%s, %d inliers "
                          "of %d common points): shared cameras %s m, %s deg after the similarity (scale %.4f); "
                          "%d points fused; after bundle adjustment %d images, reprojection %.2f px, median "

@@ -299,7 +299,7 @@ def _merge_shared(pycolmap, models: dict, images: ImageSet, db_path: Path, cfg: 
     """Models that share registered images merged into one (see ``recon/merge.py``), before any alignment
     to the priors: the shared images place the parts relative to each other far better than the priors'
     drift allows. Returns the models (by new index) and the merge reports."""
-    from swarmscan.recon.merge import merge_models
+    from swarmscan.recon.merge import load_verified_matches, merge_models
 
     if len(models) < 2 or not cfg.mapping.merge.enabled:
         return models, []
@@ -308,7 +308,7 @@ def _merge_shared(pycolmap, models: dict, images: ImageSet, db_path: Path, cfg: 
         with pycolmap.Database.open(db_path) as db:
             priors = list(db.read_all_pose_priors())
     merged, reports = merge_models(list(models.values()), cfg.mapping.merge, priors,
-                                   refine_intrinsics(images, cfg), cfg.num_threads)
+                                   refine_intrinsics(images, cfg), cfg.num_threads, load_verified_matches(db_path))
     return dict(enumerate(merged)), reports
 
 
