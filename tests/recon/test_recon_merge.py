@@ -150,3 +150,15 @@ def test_models_without_shared_images_are_bridged_by_their_matches():
     # without the matches they stay apart
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
     assert len(merged) == 2 and reports == []
+
+
+def test_export_after_a_merge_leaves_no_stale_text_model(tmp_path):
+    from swarmscan.recon.sfm import export_model
+
+    pts, cams, rng = _scene(6)
+    sparse = tmp_path / "sparse"
+    (sparse / "0").mkdir(parents=True)
+    _model(pts, cams, range(6), rng).write_binary(str(sparse / "0"))
+    (sparse / "text_1").mkdir()  # left by an earlier run that had two models
+    export_model(sparse, sparse / "text", sparse / "points.ply")
+    assert (sparse / "text" / "images.txt").exists() and not (sparse / "text_1").exists()

@@ -437,7 +437,13 @@ def export_model(sparse_dir: Path, text_dir: Path, ply_path: Path) -> None:
 
     pycolmap = import_pycolmap()
     xyz, rgb = [], []
-    for k, mdir in enumerate(model_dirs(sparse_dir)):
+    mdirs = model_dirs(sparse_dir)
+    # A rerun with fewer models (e.g. two merged into one) must not leave the old ``text_k`` behind.
+    for stale in text_dir.parent.glob(f"{text_dir.name}_*"):
+        suffix = stale.name[len(text_dir.name) + 1:]
+        if stale.is_dir() and suffix.isdigit() and int(suffix) >= len(mdirs):
+            shutil.rmtree(stale)
+    for k, mdir in enumerate(mdirs):
         rec = pycolmap.Reconstruction(str(mdir))
         out = text_dir if k == 0 else text_dir.with_name(f"{text_dir.name}_{k}")
         tmp = Path(tempfile.mkdtemp(prefix=".text.", dir=out.parent))
