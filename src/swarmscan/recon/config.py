@@ -136,7 +136,7 @@ class DenseConfig:
     """Two pairs agree on a point when their depths differ by at most this many pixels of disparity (of both
     pairs' depth uncertainty summed): tolerant where stereo is imprecise (short baseline, far), strict where it
     is precise."""
-    max_check_pairs: int = 16
+    max_check_pairs: int = 40
     """Each pair's points are checked against at most this many other pairs, those that measured most of its
     surface (the check's time grows with it; agreement of one more pair is all ``min_views=2`` needs)."""
     block_size: int = 5
