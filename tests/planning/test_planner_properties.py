@@ -220,7 +220,7 @@ def test_bridge_captures_turn_the_view_over_both_roof_edges():
     D = 5.0
     m = plan_mission(PlanRequest(b, 2, 1.0, D, overlap=0.4, resource_m=1e6, gap_m=2.0))
     for d in m.drones:
-        br = [w for w in d.waypoints if w.bridge]
+        br = [w for w in d.waypoints if w.bridge and w.segment == "roof"]  # the side facades' corner views apart
         assert [w.pitch_deg for w in br] == [-30.0, -60.0, -60.0, -30.0]
         assert all(w.capture and w.segment == "roof" and abs(w.position[2] - (b.max[2] + D)) < 1e-9 for w in br)
         assert [w.yaw_deg for w in br] == [90.0, 90.0, -90.0, -90.0]  # towards the front, then the back facade
@@ -230,4 +230,4 @@ def test_bridge_captures_turn_the_view_over_both_roof_edges():
         i_br = [d.waypoints.index(w) for w in br]
         assert i_br[1] < i_roof[0] and i_br[2] > i_roof[-1] and order.index("back") > i_br[3]
     none = plan_mission(PlanRequest(b, 2, 1.0, D, overlap=0.4, resource_m=1e6, gap_m=2.0, bridge_captures=False))
-    assert not any(w.bridge for d in none.drones for w in d.waypoints)
+    assert not any(w.bridge and w.segment == "roof" for d in none.drones for w in d.waypoints)

@@ -44,7 +44,7 @@ def request_from_args(args: argparse.Namespace):
         vfov_deg=args.vfov_deg, footprint_model=args.footprint, reserve_fraction=args.reserve,
         takeoff_height_m=args.takeoff_height, split_by_battery=args.split_by_battery, base_m=base,
         min_separation_m=args.min_separation, yaw_offset_deg=args.yaw_angle_deg, roof_pitch_deg=args.roof_pitch_deg,
-        battery_swap_s=args.battery_swap_s)
+        battery_swap_s=args.battery_swap_s, side_facades=not args.no_side_facades)
     validate(req)
     return req
 
@@ -75,8 +75,11 @@ def summary_lines(mission) -> list[str]:
                  f"{p.footprint_m[0]:.2f} x {p.footprint_m[1]:.2f} m ({p.footprint_model}); min separation "
                  + (f"{sep:.2f} m" if sep is not None and math.isfinite(sep) else "n/a (one drone)")
                  + f", min distance to building {dc.get('min_distance_to_building_m', math.nan):.2f} m")
-    if p.split_by_battery:
-        lines.append(f"sub-sub-areas: W_f = {p.W_f_m:.2f} m, W_r = {p.W_r_m:.2f} m, W_b = {p.W_b_m:.2f} m")
+    if p.split_by_battery and p.W_f_m is not None:
+        lines.append(f"sub-sub-areas: W_f = {p.W_f_m:.2f} m, W_r = {p.W_r_m:.2f} m, W_b = {p.W_b_m:.2f} m"
+                     + (f", W_s = {p.W_s_m:.2f} m (side facades)" if p.W_s_m is not None else ""))
+    if p.side_facades:
+        lines.append(f"side facades: left by {mission.drones[0].id}, right by {mission.drones[-1].id}")
     lines.extend(mission.messages)
     return lines
 
@@ -140,6 +143,8 @@ def register(subparsers) -> None:
     p.add_argument("--takeoff-height", type=float, default=2.0, help="height of the lowest row, metres (default 2)")
     p.add_argument("--split-by-battery", action="store_true", help="sub-sub-areas and several sorties per drone")
     p.add_argument("--battery-swap-s", type=float, default=60.0, help="ground time between sorties (default 60 s)")
+    p.add_argument("--no-side-facades", action="store_true",
+                   help="the paper's plan: do not scan the two side facades (x ends) with the outer drones")
     p.add_argument("--base", metavar="X,Y,Z", help="common base outside the scan airspace (default: own corners)")
     p.add_argument("--min-separation", type=float, help="smallest allowed distance between drones (default: G)")
     p.add_argument("--yaw-angle-deg", type=float, default=0.0, help="A: camera yaw to the facade normal (default 0)")

@@ -69,7 +69,8 @@ def plan_for_scenario(scenario, building_box):
     req = PlanRequest(building=scenario.rough_bounds(building_box), n_drones=m.n_drones, speed_mps=m.speed_mps,
                       distance_m=m.distance_m, overlap=m.overlap, battery_s=m.battery_s, gap_m=m.gap_m,
                       camera=scenario.camera, footprint_model=m.footprint_model,
-                      takeoff_height_m=m.takeoff_height_m, min_separation_m=m.min_separation_m)
+                      takeoff_height_m=m.takeoff_height_m, min_separation_m=m.min_separation_m,
+                      side_facades=m.side_facades)
     return plan_mission(req)
 
 

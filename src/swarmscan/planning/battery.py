@@ -7,6 +7,9 @@ top (front to back on the roof), and returns to the base. The widths are the lar
 which every sortie — deploy leg, scan and return leg — fits ``(1 - reserve)`` of one battery; they are
 found by building the sorties and measuring them, not from a formula, because the deploy and return
 legs grow with the height and depth of the piece.
+
+Side facades (when the drone scans one) get sorties of their own, in bands of rows like the front's (W_s),
+each snaked from the front end, nearest to the base; battery sorties fly no linking (bridge/corner) captures.
 """
 
 from __future__ import annotations
@@ -18,7 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmscan.errors import InfeasiblePlanError
-from swarmscan.planning.trajectory import RawPoint, ScanGrid, facade_rows, join, path_length_m, roof_rows
+from swarmscan.planning.trajectory import (
+    RawPoint,
+    ScanGrid,
+    facade_rows,
+    join,
+    path_length_m,
+    roof_rows,
+    side_rows,
+)
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +48,8 @@ class SortiePlan:
     """Width of a roof strip along x."""
     W_b_m: float
     """Height of a back band."""
+    W_s_m: float | None = None
+    """Height of a side facade band (None: the drone scans no side facade)."""
 
 
 def _even_chunks(n: int, k: int) -> list[tuple[int, int]]:
@@ -64,6 +77,10 @@ def _sortie(piece: list[RawPoint], base: np.ndarray, grid: ScanGrid, x_range: tu
 
 def _pieces_facade(grid: ScanGrid, side: str, k: int) -> list[list[RawPoint]]:
     return [facade_rows(grid, side, list(range(a, b + 1)), left_first=True) for a, b in _even_chunks(len(grid.zs), k)]
+
+
+def _pieces_side(grid: ScanGrid, side: str, k: int) -> list[list[RawPoint]]:
+    return [side_rows(grid, side, list(range(a, b + 1)), from_back=False) for a, b in _even_chunks(len(grid.zs), k)]
 
 
 def _pieces_roof(grid: ScanGrid, k: int) -> list[list[RawPoint]]:
@@ -96,8 +113,18 @@ def plan_sorties(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
                                    z_transit_m, budget_m, "roof")
     kb, back, lb = _smallest_split(lambda k: _pieces_facade(grid, "back", k), n_rows, base, grid, x_range,
                                    z_transit_m, budget_m, "back")
+    sides: list[RawPoint] = []
+    ls: list[float] = []
+    ks = 0
+    for side in grid.sides:
+        k, sorties, lengths = _smallest_split(lambda k, side=side: _pieces_side(grid, side, k), n_rows, base, grid,
+                                              x_range, z_transit_m, budget_m, f"{side} side facade")
+        ks = max(ks, k)
+        sides.extend(sorties)
+        ls.extend(lengths)
     H = grid.H_m if n_rows > 1 else grid.geometry.H_max_m
-    width = float(x_range[1] - x_range[0])
-    log.debug("sub-sub-areas: %d front bands, %d roof strips, %d back bands", kf, kr, kb)
-    return SortiePlan(front + roof + back, lf + lr + lb, W_f_m=math.ceil(n_rows / kf) * H, W_r_m=width / kr,
-                      W_b_m=math.ceil(n_rows / kb) * H)
+    width = float(grid.xs_roof[-1] - grid.xs_roof[0])
+    log.debug("sub-sub-areas: %d front bands, %d roof strips, %d back bands, side bands %d", kf, kr, kb, ks)
+    return SortiePlan(front + roof + back + sides, lf + lr + lb + ls, W_f_m=math.ceil(n_rows / kf) * H,
+                      W_r_m=width / kr, W_b_m=math.ceil(n_rows / kb) * H,
+                      W_s_m=math.ceil(n_rows / ks) * H if ks else None)

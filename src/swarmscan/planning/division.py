@@ -32,8 +32,16 @@ def divide_building(building: Box3, n_drones: int, gap_m: float) -> list[Box3]:
     return out
 
 
-def airspace_of(subarea: Box3, building: Box3, distance_m: float, margin_m: float) -> Box3:
-    """The air a drone scanning ``subarea`` at distance D uses: the slab grown by D + margin in y and up."""
+def airspace_of(subarea: Box3, building: Box3, distance_m: float, margin_m: float,
+                sides: tuple[str, ...] = ()) -> Box3:
+    """The air a drone scanning ``subarea`` at distance D uses: the slab grown by D + margin in y and up, and
+    outwards in x past each side facade it scans (``sides``: ``left`` and/or ``right``).
+
+    Only the first sub-area reaches the building's -x end and only the last its +x end, so growing them
+    outwards keeps every airspace disjoint from the others (and the gap G between neighbours unchanged).
+    """
     grow = distance_m + margin_m
-    return Box3(np.array([subarea.min[0], building.min[1] - grow, building.min[2]]),
-                np.array([subarea.max[0], building.max[1] + grow, building.max[2] + grow]))
+    x_lo = float(subarea.min[0]) - (grow if "left" in sides else 0.0)
+    x_hi = float(subarea.max[0]) + (grow if "right" in sides else 0.0)
+    return Box3(np.array([x_lo, building.min[1] - grow, building.min[2]]),
+                np.array([x_hi, building.max[1] + grow, building.max[2] + grow]))

@@ -5,11 +5,14 @@
     {"version": 1, "building": {"min": [x,y,z], "max": [x,y,z]}, "parameters": {...},
      "drones": [{"id": "...", "subarea": {"min": [...], "max": [...]},
                  "waypoints": [{"t": s, "position": [x,y,z], "yaw_deg": .., "pitch_deg": ..,
-                                "segment": "takeoff|deploy|front|roof|back|return", "capture": bool}]}]}
+                                "segment": "takeoff|deploy|front|roof|back|left|right|return",
+                                "capture": bool}]}]}
 
 plus more fields (camera intrinsics, speed, airspace, sorties, deconfliction figures). Positions are world
 metres (z up, building's front-left-bottom corner at the origin by default); yaw/pitch follow
-:mod:`swarmscan.geometry.se3` (front facade yaw +90°, back facade −90°, nadir pitch −90°).
+:mod:`swarmscan.geometry.se3` (front facade yaw +90°, back facade −90°, left side facade 0°, right side
+facade 180°, nadir pitch −90°). The segments ``left``/``right`` (side facades, not in the paper's plan) were
+added within version 1: files without them read as before; a reader older than them rejects them by name.
 """
 
 from __future__ import annotations
@@ -25,10 +28,15 @@ from swarmscan.errors import ConfigError, InputDataError
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 
 MISSION_VERSION = 1
-SEGMENTS = ("takeoff", "deploy", "front", "roof", "back", "return")
+SEGMENTS = ("takeoff", "deploy", "front", "roof", "back", "left", "right", "return")
 """Segment labels: ``takeoff`` climbs at the start, ``deploy`` flies from the base to a sub-sub-area
 (battery mode), ``front``/``roof``/``back`` scan (transitions into a part carry its label, capture off),
-``return`` flies back and lands."""
+``left``/``right`` scan the side facades x = x_min and x = x_max from D outside (the first and the last
+sub-area's drone), ``return`` flies back and lands."""
+
+FACADE_YAW_DEG = {"front": 90.0, "back": -90.0, "left": 0.0, "right": 180.0}
+"""Wall segments and the camera yaw (before the offset A) that looks straight at each wall: the control
+center keeps the distance D on waypoints of these segments that look this way (not on corner views)."""
 
 
 @dataclass(frozen=True)
@@ -50,7 +58,8 @@ class Waypoint:
     sortie: int = 0
     """Battery sortie index (0 when the whole plan is one flight)."""
     bridge: bool = False
-    """A capture at an intermediate gimbal pitch over a roof edge: it links facade and roof images."""
+    """A linking capture: at an intermediate gimbal pitch over a roof edge (links facade and roof images), or
+    at 45 degrees to a building corner at the end of a side facade (links the side to front or back)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(3))
@@ -132,6 +141,10 @@ class PlanParameters:
     """Width (along x) of a roof sub-sub-area strip (battery mode)."""
     W_b_m: float | None = None
     """Height of a back sub-sub-area band (battery mode)."""
+    W_s_m: float | None = None
+    """Height of a side facade sub-sub-area band (battery mode with side facades)."""
+    side_facades: bool = False
+    """The outer drones also scan the side facades (segments ``left``/``right``); False in files from before."""
     spiral_turns_formula5: float = 0.0
     """Formula (5)'s turn budget 2N + M for this fleet, for comparison with the built plan."""
     battery_swap_s: float = 0.0

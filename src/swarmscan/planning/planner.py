@@ -29,6 +29,7 @@ from swarmscan.planning.trajectory import (
     make_grid,
     path_length_m,
     roof_footprint,
+    side_rows,
     single_sortie,
 )
 
@@ -89,6 +90,12 @@ class PlanRequest:
     model (not in the paper; battery sorties have none)."""
     battery_swap_s: float = 60.0
     """Ground time between two sorties of a drone (battery mode)."""
+    side_facades: bool = True
+    """Also scan the two side facades (x ends; not in the paper, whose plan leaves them ~5 % covered although
+    they are a quarter of the surface): the first sub-area's drone the left one, the last one's the right one."""
+    corner_captures: bool = True
+    """With side facades: a 45-degree capture of the building's corner at both ends of each side snake, so
+    photogrammetry can chain the side to the front and back (battery sorties have none)."""
 
     def resolved_camera(self) -> CameraIntrinsics:
         if self.camera is not None:
@@ -156,6 +163,9 @@ def validate(req: PlanRequest) -> None:
         raise ConfigError(f"roof camera pitch R {req.roof_pitch_deg:g} deg must be within [-90, -30]")
     if not (req.battery_swap_s >= 0.0) or math.isinf(req.battery_swap_s):
         raise ConfigError(f"battery swap time {req.battery_swap_s} must be >= 0 seconds")
+    for name in ("side_facades", "corner_captures", "bridge_captures", "split_by_battery"):
+        if not isinstance(getattr(req, name), (bool, np.bool_)):
+            raise ConfigError(f"{name} must be true or false, got {getattr(req, name)!r}")
     if req.base_m is not None:
         b = np.asarray(req.base_m, float)
         if b.shape != (3,) or not np.all(np.isfinite(b)):
@@ -176,7 +186,22 @@ def scan_geometry(req: PlanRequest, camera: CameraIntrinsics) -> ScanGeometry:
     o_h = req.overlap if req.overlap_horizontal is None else req.overlap_horizontal
     lowest = min(req.takeoff_height_m, b / 2.0)
     return ScanGeometry(req.distance_m, (a, b), roof_fp, offset, req.overlap, o_h, req.yaw_offset_deg,
-                        req.roof_pitch_deg, lowest, BRIDGE_PITCHES_DEG if req.bridge_captures else ())
+                        req.roof_pitch_deg, lowest, BRIDGE_PITCHES_DEG if req.bridge_captures else (),
+                        bool(req.corner_captures))
+
+
+def sides_of(k: int, n_drones: int, side_facades: bool) -> tuple[str, ...]:
+    """The side facades drone ``k`` of ``n_drones`` flies: the outer drones the building's x ends next to them
+    (a single drone both), so no drone crosses another's sub-area to reach one."""
+    if not side_facades:
+        return ()
+    return tuple(s for s, mine in (("left", k == 0), ("right", k == n_drones - 1)) if mine)
+
+
+def x_range_of(sub: Box3, sides: tuple[str, ...], distance_m: float) -> tuple[float, float]:
+    """x extent of a drone's flight: its sub-area, grown by D on the side facades it scans."""
+    lo, hi = float(sub.min[0]), float(sub.max[0])
+    return (lo - distance_m if "left" in sides else lo, hi + distance_m if "right" in sides else hi)
 
 
 def _check_gap_coverage(req: PlanRequest, geo: ScanGeometry) -> None:
@@ -218,17 +243,18 @@ class _Built:
     sorties: list[list[RawPoint]]
     lengths: list[float]
     W: tuple[float | None, float | None, float | None]
+    W_s: float | None = None
 
 
 def _build_drone(req: PlanRequest, geo: ScanGeometry, sub: Box3, pad: np.ndarray, z_transit_m: float,
-                 budget_m: float) -> _Built:
-    grid = make_grid(sub, req.building, geo)
-    x_range = (float(sub.min[0]), float(sub.max[0]))
+                 budget_m: float, sides: tuple[str, ...] = ()) -> _Built:
+    grid = make_grid(sub, req.building, geo, sides)
+    x_range = x_range_of(sub, sides, req.distance_m)
     pts = single_sortie(grid, pad, x_range, z_transit_m)
     length = path_length_m(pts)
     if req.split_by_battery and length > budget_m:  # split only what one battery cannot cover
         sp = plan_sorties(grid, pad, x_range, z_transit_m, budget_m)
-        return _Built(sp.sorties, sp.lengths_m, (sp.W_f_m, sp.W_r_m, sp.W_b_m))
+        return _Built(sp.sorties, sp.lengths_m, (sp.W_f_m, sp.W_r_m, sp.W_b_m), sp.W_s_m)
     return _Built([pts], [length], (None, None, None))
 
 
@@ -239,17 +265,30 @@ def _advice(req: PlanRequest, geo: ScanGeometry, worst_m: float, resource_m: flo
     tips.append(f"a battery of {need / req.speed_mps:.0f} s at {req.speed_mps:g} m/s ({need:.0f} m of resource, "
                 f"{req.reserve_fraction:.0%} reserve)")
     if not req.split_by_battery:
+        budget = (1.0 - req.reserve_fraction) * resource_m
+        side_m = 0.0
+        if req.side_facades:  # a side facade is the whole building's depth x height whatever the fleet
+            grid = make_grid(req.building, req.building, geo, ("left",))
+            side_m = path_length_m(side_rows(grid, "left", list(range(len(grid.zs)))))
+        found = False
         for n in range(req.n_drones + 1, req.n_drones + 200):
+            if side_m > budget:
+                break
             try:
                 subs = divide_building(req.building, n, req.gap_m)
             except ConfigError:
                 break
-            grid = make_grid(subs[0], req.building, geo)
+            sides = sides_of(0, n, req.side_facades)
+            grid = make_grid(subs[0], req.building, geo, sides)
             pad = np.array([subs[0].min[0], req.building.min[1] - req.distance_m, req.building.min[2]])
-            length = path_length_m(single_sortie(grid, pad, (subs[0].min[0], subs[0].max[0]), 0.0))
-            if length <= (1.0 - req.reserve_fraction) * resource_m:
+            length = path_length_m(single_sortie(grid, pad, x_range_of(subs[0], sides, req.distance_m), 0.0))
+            if length <= budget:
                 tips.append(f"or {n} drones")
+                found = True
                 break
+        if req.side_facades and not found:
+            tips.append(f"or no side facades (--no-side-facades): the outer drones scan them, and more drones do not "
+                        f"shorten them (a side facade alone is a {side_m:.0f} m snake)")
         tips.append("or sub-sub-areas with several sorties per drone (--split-by-battery)")
     tips.append("or a lower overlap, a larger distance D, or a camera with a wider field of view")
     return tips
@@ -266,7 +305,8 @@ def plan_mission(req: PlanRequest) -> Mission:
     sep = req.min_separation_m if req.min_separation_m is not None else (req.gap_m if n > 1 else 0.0)
     subareas = divide_building(req.building, n, req.gap_m)
     margin = 0.5 * sep
-    airspaces = [airspace_of(s, req.building, req.distance_m, margin) for s in subareas]
+    sides = [sides_of(k, n, req.side_facades) for k in range(n)]
+    airspaces = [airspace_of(s, req.building, req.distance_m, margin, sides[k]) for k, s in enumerate(subareas)]
     pads = _pads(req, subareas)
     for k, pad in enumerate(pads):
         for j, a in enumerate(airspaces):
@@ -276,7 +316,7 @@ def plan_mission(req: PlanRequest) -> Mission:
                                   "of or behind the building")
     top = float(req.building.max[2]) + req.distance_m + margin
     budget = (1.0 - req.reserve_fraction) * resource
-    built = [_build_drone(req, geo, s, pads[k], top + sep * (k + 1) + 1.0, budget)
+    built = [_build_drone(req, geo, s, pads[k], top + sep * (k + 1) + 1.0, budget, sides[k])
              for k, s in enumerate(subareas)]
 
     ids = [f"d{k}" for k in range(n)]
@@ -315,6 +355,7 @@ def plan_mission(req: PlanRequest) -> Mission:
     grid0 = make_grid(subareas[0], req.building, geo)
     size = req.building.size
     W = next((b.W for b in built if b.W[0] is not None), built[0].W)
+    W_s = next((b.W_s for b in built if b.W_s is not None), None)
     params = PlanParameters(
         n_drones=n, D_m=req.distance_m, H_m=grid0.H_m, H_max_m=geo.H_max_m, H_roof_m=grid0.H_roof_m,
         capture_spacing_m=grid0.spacing_m, capture_spacing_roof_m=grid0.spacing_roof_m, A_deg=req.yaw_offset_deg,
@@ -323,13 +364,16 @@ def plan_mission(req: PlanRequest) -> Mission:
         footprint_m=tuple(geo.footprint_m), footprint_roof_m=tuple(geo.footprint_roof_m), speed_mps=req.speed_mps,
         resource_m=resource, battery_s=resource / req.speed_mps, reserve_fraction=req.reserve_fraction,
         takeoff_height_m=geo.takeoff_height_m, min_separation_m=sep, split_by_battery=req.split_by_battery,
-        W_f_m=W[0], W_r_m=W[1], W_b_m=W[2],
+        W_f_m=W[0], W_r_m=W[1], W_b_m=W[2], W_s_m=W_s, side_facades=bool(req.side_facades),
         spiral_turns_formula5=fm.max_turns_multi(resource, size[0], size[1], size[2], n),
         battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0)
     deconf = report.to_dict()
     deconf["limit_m"] = sep
     if req.split_by_battery and W[0] is None:
         messages.append("every drone's whole snake fits one battery: no sub-sub-areas needed")
+    if req.split_by_battery and W[0] is not None and req.side_facades:
+        log.info("battery mode: the side facades are flown in their own sorties (bands of W_s = %.2f m)",
+                 W_s if W_s is not None else float("nan"))
     mission = Mission(req.building, params, camera, plans, feasible, messages, deconf, request=request_to_dict(req))
     log.info("planned %d drone(s): longest sortie %.0f m of %.0f m allowed, min separation %.2f m", n, worst, budget,
              report.min_separation_m)

@@ -38,7 +38,8 @@ def _runs(mask: np.ndarray, sortie: np.ndarray) -> list[np.ndarray]:
 
 
 def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
-    """PNG bytes of a 2x2 figure: 3D view, front facade (x-z), roof (x-y), back facade (x-z)."""
+    """PNG bytes of a 2x2 figure: 3D view, front facade (x-z), roof (x-y), back facade (x-z); 2x3 with the
+    left and right side facades (y-z) when the plan scans them."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -46,11 +47,22 @@ def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
 
     b = mission.building
     colors = plt.get_cmap("tab10" if len(mission.drones) <= 10 else "turbo")
-    fig = plt.figure(figsize=(13, 10), dpi=dpi)
-    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
-    ax_f = fig.add_subplot(2, 2, 2)
-    ax_r = fig.add_subplot(2, 2, 3)
-    ax_b = fig.add_subplot(2, 2, 4)
+    with_sides = any(w.segment in ("left", "right") for d in mission.drones for w in d.waypoints)
+    cols = 3 if with_sides else 2
+    fig = plt.figure(figsize=(19 if with_sides else 13, 10), dpi=dpi)
+    ax3 = fig.add_subplot(2, cols, 1, projection="3d")
+    ax_f = fig.add_subplot(2, cols, 2)
+    ax_r = fig.add_subplot(2, cols, cols + 1)
+    ax_b = fig.add_subplot(2, cols, cols + 2)
+    panels = [(ax_f, "front", (0, 2)), (ax_r, "roof", (0, 1)), (ax_b, "back", (0, 2))]
+    titles = [(ax_f, "front facade (seen from the front)", "z, m"), (ax_r, "roof (seen from above)", "y, m"),
+              (ax_b, "back facade (x as in the world)", "z, m")]
+    if with_sides:
+        ax_sl = fig.add_subplot(2, cols, 3)
+        ax_sr = fig.add_subplot(2, cols, 6)
+        panels += [(ax_sl, "left", (1, 2)), (ax_sr, "right", (1, 2))]
+        titles += [(ax_sl, "left side facade, x = x_min (y as in the world)", "z, m"),
+                   (ax_sr, "right side facade, x = x_max (y as in the world)", "z, m")]
     for p, q in _box_edges(b.min, b.max):
         ax3.plot(*zip(p, q, strict=True), color="0.3", lw=1.0)
     n = len(mission.drones)
@@ -61,7 +73,7 @@ def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
         seg = np.array([w.segment for w in d.waypoints])
         sortie = np.array([w.sortie for w in d.waypoints])
         ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=c, lw=0.8, label=d.id if n <= 12 else None)
-        for ax, part, (i, j) in ((ax_f, "front", (0, 2)), (ax_r, "roof", (0, 1)), (ax_b, "back", (0, 2))):
+        for ax, part, (i, j) in panels:
             m = seg == part
             if m.any():
                 for run in _runs(m, sortie):  # one line per contiguous stretch, never across sorties
@@ -71,17 +83,17 @@ def render_plan_png(mission: Mission, dpi: int = 110) -> bytes:
         for s in (d.subarea.min[0], d.subarea.max[0]):
             for ax in (ax_f, ax_r, ax_b):
                 ax.axvline(s, color=c, lw=0.5, ls=":")
-    for ax, title, yl in ((ax_f, "front facade (seen from the front)", "z, m"),
-                          (ax_r, "roof (seen from above)", "y, m"),
-                          (ax_b, "back facade (x as in the world)", "z, m")):
+    for ax, title, yl in titles:
         ax.set_title(title)
-        ax.set_xlabel("x, m")
+        ax.set_xlabel("y, m" if "side" in title else "x, m")
         ax.set_ylabel(yl)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, lw=0.3)
     ax_f.add_patch(plt.Rectangle((b.min[0], b.min[2]), b.size[0], b.size[2], fill=False, ec="0.3"))
     ax_b.add_patch(plt.Rectangle((b.min[0], b.min[2]), b.size[0], b.size[2], fill=False, ec="0.3"))
     ax_r.add_patch(plt.Rectangle((b.min[0], b.min[1]), b.size[0], b.size[1], fill=False, ec="0.3"))
+    for ax, _part, _ij in panels[3:]:
+        ax.add_patch(plt.Rectangle((b.min[1], b.min[2]), b.size[1], b.size[2], fill=False, ec="0.3"))
     ax3.set_xlabel("x, m")
     ax3.set_ylabel("y, m")
     ax3.set_zlabel("z, m")

@@ -10,15 +10,24 @@ Geometry of one drone's scan, for a sub-area slab ``[x_lo, x_hi]`` of the buildi
   (rows ``(1 - o_v) b_roof`` apart along y), camera yaw +90° and pitch R (default -90°, nadir: the
   footprint is then the same a x b as on the walls and the flat roof is covered evenly).
 * **back**: like the front at ``y = y_max + D``, camera yaw -90° + A, top to bottom.
+* **left** / **right** (not in the paper): the side facades at the building's x ends, ``x = x_min - D``
+  (camera yaw 0° + A) and ``x = x_max + D`` (yaw 180° + A), rows at the front's heights, captures along y
+  spaced like the front's along x. The drone of the first sub-area flies the left one, the drone of the last
+  sub-area the right one, after its back facade: its way home to the base in front runs past that side of
+  the building anyway. A capture at each end of a side snake looks at the building's vertical corner at 45°
+  (:func:`corner_capture`) so photogrammetry can chain the side's images to the back's and the front's.
 
 Between parts the drone first climbs to ``z_max + D`` and then moves horizontally, so no straight leg
-comes closer than D to the building's edges. A follower gets the snake's corners and every capture point.
+comes closer than D to the building's edges; legs to and from a side facade instead go round the building
+on the ring at distance D (:func:`ring_route`), which is shorter and stays in the drone's own air. A follower
+gets the snake's corners and every capture point.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -31,6 +40,12 @@ _EPS = 1e-6
 
 BRIDGE_PITCHES_DEG = (-30.0, -60.0)
 """Gimbal pitches of the bridge captures over a roof edge, facade side first (views ~30 degrees apart)."""
+
+SIDES = ("left", "right")
+"""Side facade segment names: ``left`` is the wall x = x_min (seen from -x), ``right`` the wall x = x_max."""
+
+SIDE_YAW_DEG = {"left": 0.0, "right": 180.0}
+"""Camera yaw (before the offset A) that looks straight at each side facade."""
 
 
 class RawPoint(NamedTuple):
@@ -69,6 +84,9 @@ class ScanGeometry:
     bridge_pitches_deg: tuple[float, ...] = BRIDGE_PITCHES_DEG
     """Gimbal pitches of the bridge captures where the view turns from the front facade to the roof (and,
     reversed, from the roof to the back facade); empty: none, as in the paper."""
+    corner_captures: bool = True
+    """A 45-degree capture of the building's vertical corner at each end of a side facade's snake: the side's
+    images look 90 degrees away from the front's and back's, too far apart for feature matching."""
 
     @property
     def H_max_m(self) -> float:
@@ -150,6 +168,15 @@ class ScanGrid:
     """Roof drone y = footprint centre y - this offset."""
     geometry: ScanGeometry
     """Settings the grid was built from."""
+    x_left_m: float = 0.0
+    """x of the left side facade's rows (D beyond the building's -x wall)."""
+    x_right_m: float = 0.0
+    """x of the right side facade's rows (D beyond the building's +x wall)."""
+    ys_side: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Side facade capture y positions (C_s,), front to back, spaced like the front's along x."""
+    sides: tuple[str, ...] = ()
+    """Side facades this drone flies (subset of :data:`SIDES`); when any, legs to and from them go round the
+    building on the ring at distance D (:func:`ring_route`)."""
 
     @property
     def H_m(self) -> float:
@@ -168,16 +195,22 @@ class ScanGrid:
         return float(np.diff(self.xs_roof).max()) if len(self.xs_roof) > 1 else 0.0
 
 
-def make_grid(subarea: Box3, building: Box3, geo: ScanGeometry) -> ScanGrid:
-    """Capture grid of ``subarea`` (a slab of ``building``) for the settings ``geo``."""
+def make_grid(subarea: Box3, building: Box3, geo: ScanGeometry, sides: tuple[str, ...] = ()) -> ScanGrid:
+    """Capture grid of ``subarea`` (a slab of ``building``) for the settings ``geo``; ``sides``: the side
+    facades (``left``, ``right``) the drone of this sub-area flies too."""
+    unknown = [s for s in sides if s not in SIDES]
+    if unknown:
+        raise ConfigError(f"side facade {unknown[0]!r} unknown; choose left or right")
     D = geo.distance_m
     z_lo = min(float(building.min[2]) + geo.takeoff_height_m, float(building.max[2]))
     xs = _even_positions(float(subarea.min[0]), float(subarea.max[0]), geo.spacing_max_m)
     xs_roof = _even_positions(float(subarea.min[0]), float(subarea.max[0]), geo.spacing_roof_max_m)
     zs = _even_positions(z_lo, float(building.max[2]), geo.H_max_m)
     ys = _even_positions(float(building.min[1]), float(building.max[1]), geo.H_roof_max_m)
+    ys_side = _even_positions(float(building.min[1]), float(building.max[1]), geo.spacing_max_m)
     return ScanGrid(xs, xs_roof, zs, ys, float(building.min[1]) - D, float(building.max[1]) + D,
-                    float(building.max[2]) + D, float(building.max[2]) + D, geo.roof_view_offset_m, geo)
+                    float(building.max[2]) + D, float(building.max[2]) + D, geo.roof_view_offset_m, geo,
+                    float(building.min[0]) - D, float(building.max[0]) + D, ys_side, tuple(sides))
 
 
 def facade_rows(grid: ScanGrid, side: str, row_indices: list[int], left_first: bool = True) -> list[RawPoint]:
@@ -209,14 +242,130 @@ def roof_rows(grid: ScanGrid, row_indices: list[int], col_range: tuple[int, int]
     return out
 
 
+def side_x_m(grid: ScanGrid, side: str) -> float:
+    """x of the rows of side facade ``side``."""
+    return grid.x_left_m if side == "left" else grid.x_right_m
+
+
+def side_rows(grid: ScanGrid, side: str, row_indices: list[int], from_back: bool = True) -> list[RawPoint]:
+    """Snake over the rows ``row_indices`` (in the given order) of side facade ``side``; the first row runs
+    from the back end to the front end when ``from_back``, else from the front end."""
+    x = side_x_m(grid, side)
+    yaw = SIDE_YAW_DEG[side] + grid.geometry.yaw_offset_deg
+    out: list[RawPoint] = []
+    forward = not from_back  # forward: front (y_min) to back (y_max)
+    for r in row_indices:
+        ys = grid.ys_side if forward else grid.ys_side[::-1]
+        out.extend(RawPoint(np.array([x, y, grid.zs[r]]), yaw, 0.0, side, True) for y in ys)
+        forward = not forward
+    return out
+
+
+def corner_capture(grid: ScanGrid, side: str, end: str, z_m: float) -> RawPoint:
+    """A capture from the ring's corner beyond the building's vertical edge between side facade ``side`` and
+    facade ``end`` (``front`` or ``back``), at height ``z_m``, looking at the edge (45 degrees to both walls).
+
+    It sees both walls, each at 45 degrees: half-way between a side image and a front/back image, so feature
+    matching can chain them. A linking capture like the roof bridges (``bridge`` flag); the yaw offset A does
+    not apply (it aims at the edge).
+    """
+    x = side_x_m(grid, side)
+    y = grid.y_front_m if end == "front" else grid.y_back_m
+    dx = 1.0 if side == "left" else -1.0
+    dy = 1.0 if end == "front" else -1.0
+    yaw = math.degrees(math.atan2(dy, dx))
+    return RawPoint(np.array([x, y, z_m]), yaw, 0.0, side, True, True)
+
+
+def side_part(grid: ScanGrid, side: str, from_back: bool, upward: bool, corners: bool = True) -> list[RawPoint]:
+    """The scan of side facade ``side``: every row bottom to top (``upward``) or top to bottom, starting at
+    its back or front end; with ``corners``, a :func:`corner_capture` at the ends where it starts and finishes."""
+    rows = list(range(len(grid.zs)))
+    if not upward:
+        rows = rows[::-1]
+    pts = side_rows(grid, side, rows, from_back=from_back)
+    if not corners:
+        return pts
+    end_y = float(pts[-1].position[1])
+    finish = "back" if abs(end_y - grid.ys_side[-1]) < abs(end_y - grid.ys_side[0]) else "front"
+    entry = corner_capture(grid, side, "back" if from_back else "front", float(grid.zs[rows[0]]))
+    leave = corner_capture(grid, side, finish, float(grid.zs[rows[-1]]))
+    return [entry, *pts, leave]
+
+
+def _ring(grid: ScanGrid) -> tuple[float, float, float, float]:
+    """The ring at distance D round the building, in plan view: (x_lo, y_lo, x_hi, y_hi)."""
+    return grid.x_left_m, grid.y_front_m, grid.x_right_m, grid.y_back_m
+
+
+def on_ring(p: np.ndarray, grid: ScanGrid, tol: float = _EPS) -> bool:
+    """Whether ``p`` (3,) lies (in plan view) on the ring round the building at distance D."""
+    x0, y0, x1, y1 = _ring(grid)
+    x, y = float(p[0]), float(p[1])
+    if not (x0 - tol <= x <= x1 + tol and y0 - tol <= y <= y1 + tol):
+        return False
+    return min(abs(x - x0), abs(x - x1), abs(y - y0), abs(y - y1)) <= tol
+
+
+def _is_side(p: np.ndarray, grid: ScanGrid) -> bool:
+    return on_ring(p, grid) and min(abs(p[0] - grid.x_left_m), abs(p[0] - grid.x_right_m)) <= _EPS
+
+
+def _ring_s(p: np.ndarray, grid: ScanGrid) -> float:
+    """Arc length along the ring (counter-clockwise from its front-left corner) of a point on it."""
+    x0, y0, x1, y1 = _ring(grid)
+    lx, ly = x1 - x0, y1 - y0
+    x, y = float(p[0]), float(p[1])
+    if abs(y - y0) <= _EPS:
+        return x - x0
+    if abs(x - x1) <= _EPS:
+        return lx + (y - y0)
+    if abs(y - y1) <= _EPS:
+        return lx + ly + (x1 - x)
+    return 2 * lx + ly + (y1 - y)
+
+
+def ring_route(p: np.ndarray, q: np.ndarray, grid: ScanGrid) -> list[np.ndarray]:
+    """Intermediate points (excluding p and q) of the shorter way round the ring from p to q (both on it).
+
+    The drone first climbs (or stays) at the higher of the two heights, follows the ring's sides through its
+    corners and changes height only above q: every point of the way is at least D from the building in plan
+    view, and it never skims the ground.
+    """
+    x0, y0, x1, y1 = _ring(grid)
+    lx, ly = x1 - x0, y1 - y0
+    per = 2.0 * (lx + ly)
+    corners = [(0.0, (x0, y0)), (lx, (x1, y0)), (lx + ly, (x1, y1)), (2 * lx + ly, (x0, y1))]
+    sp, sq = _ring_s(p, grid), _ring_s(q, grid)
+    ccw = (sq - sp) % per
+    cw = (sp - sq) % per
+    z = max(float(p[2]), float(q[2]))
+    pts: list[np.ndarray] = []
+    if p[2] < z - _EPS:
+        pts.append(np.array([p[0], p[1], z]))
+    if ccw <= cw:
+        along = sorted(((s_c - sp) % per, xy) for s_c, xy in corners)
+        total = ccw
+    else:
+        along = sorted(((sp - s_c) % per, xy) for s_c, xy in corners)
+        total = cw
+    pts.extend(np.array([xy[0], xy[1], z]) for d, xy in along if _EPS < d < total - _EPS)
+    if q[2] < z - _EPS:
+        pts.append(np.array([q[0], q[1], z]))
+    return pts
+
+
 def route(p: np.ndarray, q: np.ndarray, grid: ScanGrid, x_range: tuple[float, float], z_transit_m: float,
           segment: str, yaw_deg: float, pitch_deg: float) -> list[RawPoint]:
     """Intermediate points (excluding p and q) of a safe leg from p to q.
 
     Straight when both ends are on the same outer side of the building (front or back plane or beyond)
     and inside the drone's x range; otherwise up to the crossing height, across, and down. Legs that
-    leave the drone's x range cross at ``z_transit_m`` (above every scan airspace).
+    leave the drone's x range cross at ``z_transit_m`` (above every scan airspace). When the grid has side
+    facades and one end is on a side facade, both on the ring at distance D: round the ring (:func:`ring_route`).
     """
+    if grid.sides and on_ring(p, grid) and on_ring(q, grid) and (_is_side(p, grid) or _is_side(q, grid)):
+        return [RawPoint(x, yaw_deg, pitch_deg, segment, False) for x in ring_route(p, q, grid)]
     lo, hi = x_range
     inside = lo - _EPS <= p[0] <= hi + _EPS and lo - _EPS <= q[0] <= hi + _EPS
     front = p[1] <= grid.y_front_m + _EPS and q[1] <= grid.y_front_m + _EPS
@@ -285,7 +434,11 @@ def bridge_points(grid: ScanGrid, x_m: float, side: str) -> list[RawPoint]:
 def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
                   z_transit_m: float) -> list[RawPoint]:
     """The paper's full snake: take off, front bottom->top, roof front->back, back top->bottom, return;
-    with bridge captures over the roof edges (:func:`bridge_points`)."""
+    with bridge captures over the roof edges (:func:`bridge_points`).
+
+    With side facades (``grid.sides``) they are flown after the back facade, on the way home: every order of
+    the sides and every start (back or front end, bottom or top) is built and the shortest whole path kept.
+    """
     n_rows = len(grid.zs)
     front = facade_rows(grid, "front", list(range(n_rows)), left_first=True)
     right_end = front[-1].position[0] > front[0].position[0]
@@ -296,6 +449,20 @@ def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float]
     down = bridge_points(grid, float(roof[-1].position[0]), "back")
     start = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "takeoff", False)]
     end = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "return", False)]
-    pts = join([start, front, up, roof, down, back, end], grid, x_range, z_transit_m,
-               ["takeoff", "takeoff", "roof", "roof", "roof", "back", "return"])
-    return pts
+    pts = join([start, front, up, roof, down, back], grid, x_range, z_transit_m,
+               ["takeoff", "takeoff", "roof", "roof", "roof", "back"])
+    if not grid.sides:
+        return join([pts, end], grid, x_range, z_transit_m, ["back", "return"])
+    best: list[RawPoint] | None = None
+    best_len = math.inf
+    corners = grid.geometry.corner_captures
+    variants = [(from_back, upward) for from_back in (True, False) for upward in (True, False)]
+    for order in itertools.permutations(grid.sides):
+        for choice in itertools.product(variants, repeat=len(order)):
+            parts = [side_part(grid, side, fb, up_, corners) for side, (fb, up_) in zip(order, choice, strict=True)]
+            cand = join([pts, *parts, end], grid, x_range, z_transit_m, ["back", *order, "return"])
+            length = path_length_m(cand)
+            if length < best_len - 1e-9:
+                best, best_len = cand, length
+    assert best is not None
+    return best

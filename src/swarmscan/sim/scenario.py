@@ -241,6 +241,8 @@ class MissionConfig:
     """Share of every battery the plan must leave unused, [0, 1)."""
     split_by_battery: bool = False
     """Plan sub-sub-areas and several sorties per drone when one battery cannot cover a sub-area (paper 3.4)."""
+    side_facades: bool = True
+    """The outer drones also scan the side facades (x ends; not in the paper, which leaves them unseen)."""
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.reserve_fraction < 1.0):
