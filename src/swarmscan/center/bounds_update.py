@@ -12,6 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+WALL_SEGMENTS = ("front", "back", "left", "right")
+"""Segments whose rows run up a wall (their rows above the detected roof line are dropped)."""
+SIDE_SEGMENTS = ("left", "right")
+"""Side facade segments: D beyond the building's x ends."""
+
 
 @dataclass(frozen=True)
 class TrimmedPath:
@@ -26,12 +31,16 @@ class TrimmedPath:
 def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
               capture: np.ndarray, start: int, x_min: float | None = None, x_max: float | None = None,
               roof_z: float | None = None, row_step_m: float = 1.0, distance_m: float = 5.0,
-              min_spacing_m: float = 0.05) -> TrimmedPath:
+              min_spacing_m: float = 0.05, wall_view: np.ndarray | None = None) -> TrimmedPath:
     """Clip the waypoints from index ``start`` on to the detected building extent.
 
-    * ``x_min`` / ``x_max``: detected vertical borders; facade and roof waypoints are clipped to them.
-    * ``roof_z``: detected roof height; facade rows more than half a row above it are dropped, the roof
-      snake is lowered to ``roof_z + distance_m``.
+    * ``x_min`` / ``x_max``: detected vertical borders; front, back and roof waypoints are clipped to them;
+      side facade waypoints (``left``/``right``, which lie D beyond the rough x ends) move in with the wall:
+      no nearer than D outside the detected border, so their distance D is kept, not cut.
+    * ``roof_z``: detected roof height; facade rows (front, back and sides) more than half a row above it are
+      dropped, the roof snake is lowered to ``roof_z + distance_m``. On the side facades only captures that
+      look straight at the wall (``wall_view`` (N,) bool; None: none known) are row points that may be dropped;
+      their legs round the building's corners and the 45-degree corner views are lowered to ``roof_z`` instead.
     Consecutive waypoints that end up closer than ``min_spacing_m`` merge (keeping any capture flag).
     """
     P = np.asarray(positions, float).copy()
@@ -43,8 +52,18 @@ def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray,
                 P[i, 0] = min(P[i, 0], x_max)
             if x_min is not None:
                 P[i, 0] = max(P[i, 0], x_min)
+        elif seg in SIDE_SEGMENTS:  # by position, not label: a leg into one side may pass the other's corner
+            if x_max is not None:
+                P[i, 0] = min(P[i, 0], x_max + distance_m)
+            if x_min is not None:
+                P[i, 0] = max(P[i, 0], x_min - distance_m)
         if roof_z is not None:
-            if seg in ("front", "back") and P[i, 2] > roof_z + 0.5 * row_step_m:
+            side_row = seg in SIDE_SEGMENTS and wall_view is not None and bool(capture[i]) and bool(wall_view[i])
+            if seg in SIDE_SEGMENTS and not side_row:
+                # a leg round the building's corner or a corner view: lowered, never dropped (without a corner
+                # point the leg would cut straight past the building's edge, closer than D)
+                P[i, 2] = min(P[i, 2], roof_z)
+            elif seg in WALL_SEGMENTS and P[i, 2] > roof_z + 0.5 * row_step_m:
                 keep[i] = False
             elif seg == "roof":
                 P[i, 2] = min(P[i, 2], roof_z + distance_m)

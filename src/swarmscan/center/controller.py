@@ -13,6 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmscan.planning.mission import FACADE_YAW_DEG
+
+_FACING_TOL_RAD = np.radians(5.0)
+"""A facade waypoint keeps the distance D only when its camera looks this close to straight at the wall."""
+
 
 @dataclass(frozen=True)
 class FollowerConfig:
@@ -64,17 +69,19 @@ class WaypointFollower:
     """Follows a list of waypoints (positions (N, 3), yaw and pitch in radians, segment names)."""
 
     def __init__(self, positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
-                 capture: np.ndarray, config: FollowerConfig):
+                 capture: np.ndarray, config: FollowerConfig, yaw_offset_rad: float = 0.0):
         self.positions = np.asarray(positions, float).copy()
         self.yaw_rad = np.asarray(yaw_rad, float)
         self.pitch_rad = np.asarray(pitch_rad, float)
         self.segments = list(segments)
         self.capture = np.asarray(capture, bool)
         self.cfg = config
+        self.yaw_offset_rad = float(yaw_offset_rad)
+        """The plan's camera yaw A to the facade normal: facade waypoints look along normal + A."""
         self.index = 0
         # shift of the target along the viewing direction, per facade (distance keeping): the front's
         # correction says nothing about the back wall, which the rough bounds may miss by another margin
-        self._offset_m = {"front": 0.0, "back": 0.0}
+        self._offset_m = {seg: 0.0 for seg in FACADE_YAW_DEG}
 
     @property
     def done(self) -> bool:
@@ -89,10 +96,21 @@ class WaypointFollower:
         """The distance-keeping shift of the current facade's targets along the view, metres (0 elsewhere)."""
         return self._offset_m.get(self.segment, 0.0)
 
+    def keeps_distance(self, i: int | None = None) -> bool:
+        """Whether waypoint ``i`` (default: the current one) is on a wall (front, back, left, right) and looks
+        straight at it: there the distance D is measured and kept. A 45-degree corner view, or a leg whose
+        camera already turns to one, would measure the distance to the corner along the diagonal."""
+        i = min(self.index if i is None else i, len(self.segments) - 1)
+        seg = self.segments[i]
+        if seg not in FACADE_YAW_DEG:
+            return False
+        want = np.radians(FACADE_YAW_DEG[seg]) + self.yaw_offset_rad
+        return abs(wrap_angle(float(self.yaw_rad[i]) - want)) < _FACING_TOL_RAD
+
     def target(self, i: int | None = None) -> np.ndarray:
         i = self.index if i is None else i
         p = self.positions[i].copy()
-        if self.segments[i] in self._offset_m:
+        if self.keeps_distance(i):
             yaw = self.yaw_rad[i]
             p[:2] += self._offset_m[self.segments[i]] * np.array([np.cos(yaw), np.sin(yaw)])
         return p
@@ -104,7 +122,7 @@ class WaypointFollower:
         distance error; it is low-pass filtered. (Integrating the error instead winds up while the drone
         is still moving and makes it swing in and out.)
         """
-        if measured_m is None or not np.isfinite(measured_m) or self.segment not in ("front", "back"):
+        if measured_m is None or not np.isfinite(measured_m) or not self.keeps_distance():
             return
         yaw = self.yaw_rad[self.index]
         f = np.array([np.cos(yaw), np.sin(yaw)])

@@ -114,7 +114,8 @@ class DronePilot:
         self.capture = np.array([bool(w.capture) for w in wps])
         cfg = runner.config
         self.follower = WaypointFollower(self.positions, self.yaw, self.pitch, self.segments, self.capture,
-                                         FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}))
+                                         FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}),
+                                         yaw_offset_rad=np.radians(runner.yaw_offset_deg))
         self.log = DroneLog(plan.id, captures_planned=int(self.capture.sum()),
                             planned_length_m=path_length_m(self.positions))
         self.battery_frac: float | None = None
@@ -187,7 +188,7 @@ class DronePilot:
             if abs(np.cos(_pitch)) < 0.2 else yaw  # nadir view: heading is ill-defined, use the plan's
         safety = self.runner.safety
         safety.update_position(self.drone_id, p)
-        if cfg.keep_distance and self.follower.segment in ("front", "back"):
+        if cfg.keep_distance and self.follower.keeps_distance():
             d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m)
             if d is not None:
                 self.follower.observe_wall_distance(d, self.runner.distance_m, p)
@@ -286,9 +287,10 @@ class DronePilot:
     def _trim(self, x_min: float | None = None, x_max: float | None = None, roof_z: float | None = None) -> None:
         f = self.follower
         before = path_length_m(f.positions[f.index:])
+        wall_view = np.array([f.keeps_distance(i) for i in range(len(f.positions))], bool)
         tp = trim_path(f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture, start=f.index,
                        x_min=x_min, x_max=x_max, roof_z=roof_z, row_step_m=self.runner.row_step_m,
-                       distance_m=self.runner.distance_m)
+                       distance_m=self.runner.distance_m, wall_view=wall_view)
         kept_before = f.index  # waypoints before the current index are untouched by trim_path
         f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture = (tp.positions, tp.yaw_rad, tp.pitch_rad,
                                                                       tp.segments, tp.capture)
@@ -317,6 +319,8 @@ class MissionRunner:
         self.speed_mps = float(_param(params, "speed_mps", 1.0))
         self.distance_m = float(_param(params, "D_m", 5.0))
         self.row_step_m = float(_param(params, "H_m", 1.0))
+        self.yaw_offset_deg = float(_param(params, "A_deg", 0.0))
+        """The plan's camera yaw A to the facade normal, degrees (which waypoints look straight at a wall)."""
         self.rough_bounds: Box3 = mission.building
         self.ground_z_m = float(mission.building.min[2])
         self.roof_clearance_m = 0.15
@@ -327,7 +331,7 @@ class MissionRunner:
         self.wall_config = WallDistanceConfig(max_depth_m=reach_m)
         """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
         corner the view holds only background, which must not read as a far wall."""
-        volumes = {p.id: _flight_volume(p.subarea, mission.building, self.distance_m) for p in mission.drones}
+        volumes = {p.id: _flight_volume(p, mission.building, self.distance_m) for p in mission.drones}
         self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
@@ -424,8 +428,12 @@ def _param(params, name: str, default):
     return getattr(params, name, default)
 
 
-def _flight_volume(subarea: Box3, building: Box3, distance_m: float) -> Box3:
-    """Where a drone may be: its sub-area's x-range, around the building at up to ~2 D, up to the roof + 2 D."""
+def _flight_volume(plan, building: Box3, distance_m: float) -> Box3:
+    """Where a drone may be: its sub-area's x-range (grown outwards like its planned airspace where it scans a
+    side facade), around the building at up to ~2 D, up to the roof + 2 D."""
     reach = 2.0 * distance_m + 2.0
-    return Box3(np.array([subarea.min[0] - 0.5, building.min[1] - reach, 0.0]),
-                np.array([subarea.max[0] + 0.5, building.max[1] + reach, building.max[2] + reach]))
+    sub: Box3 = plan.subarea
+    air: Box3 = getattr(plan, "airspace", sub)
+    x_lo, x_hi = min(float(sub.min[0]), float(air.min[0])), max(float(sub.max[0]), float(air.max[0]))
+    return Box3(np.array([x_lo - 0.5, building.min[1] - reach, 0.0]),
+                np.array([x_hi + 0.5, building.max[1] + reach, building.max[2] + reach]))
