@@ -88,6 +88,25 @@ def test_facade_waypoints_keep_distance_d_and_rows_are_h_apart(req):
                 assert abs(w.yaw_deg + 90.0) < 1e-9 and w.pitch_deg == 0.0
             elif w.segment == "roof" and w.capture and not w.bridge:
                 assert abs(w.position[2] - (b.max[2] + D)) < 1e-9 and w.pitch_deg == req.roof_pitch_deg
+            elif w.segment == "left" and not w.bridge:  # side facades: rows D beyond the x ends, facing in
+                assert abs(w.position[0] - (b.min[0] - D)) < 1e-9
+                if w.capture:
+                    assert abs(w.yaw_deg) < 1e-9 and w.pitch_deg == 0.0
+            elif w.segment == "right" and not w.bridge:
+                assert abs(w.position[0] - (b.max[0] + D)) < 1e-9
+                if w.capture:
+                    assert abs(w.yaw_deg - 180.0) < 1e-9 and w.pitch_deg == 0.0
+        sides = {w.segment for w in d.waypoints} & {"left", "right"}
+        k = m.drones.index(d)
+        assert sides == {s for s, mine in (("left", k == 0), ("right", k == len(m.drones) - 1)) if mine}
+        front_zs = np.unique(np.round([w.position[2] for w in d.waypoints if w.capture and w.segment == "front"], 9))
+        for side in sorted(sides):  # the same rows as on the front, captures along y as along x on the front
+            caps = [w for w in d.waypoints if w.capture and w.segment == side and not w.bridge]
+            assert np.array_equal(np.unique(np.round([w.position[2] for w in caps], 9)), front_zs)
+            ys = np.unique(np.round([w.position[1] for w in caps], 9))
+            assert abs(ys[0] - b.min[1]) < 1e-6 and abs(ys[-1] - b.max[1]) < 1e-6
+            assert np.diff(ys).max(initial=0.0) <= (1 - m.parameters.overlap_horizontal) * m.parameters.footprint_m[0] \
+                + 1e-6
         for side in ("front", "back"):
             zs = np.unique(np.round([w.position[2] for w in d.waypoints if w.capture and w.segment == side], 9))
             steps = np.diff(zs)
@@ -116,6 +135,15 @@ def test_captures_cover_facades_and_roof_at_target_overlap(req):
         assert seen.all(), f"{(~seen).sum()} points of the {side} facade are seen by no image"
         _check_neighbour_overlap(cam, caps, y, req)
     ys = np.linspace(b.min[1], b.max[1], 11)
+    for side, x in (("left", b.min[0]), ("right", b.max[0])):
+        zs = np.linspace(b.min[2], b.max[2], 11)
+        pts = np.array([[x, y, z] for y in np.linspace(b.min[1], b.max[1], 17) for z in zs])
+        caps = _captures(m, side)
+        seen = np.zeros(len(pts), bool)
+        for w in caps:
+            seen |= _visible(cam, w, pts)
+        assert seen.all(), f"{(~seen).sum()} points of the {side} side facade are seen by no image"
+        _check_neighbour_overlap(cam, caps, x, req, along=1)
     roof = np.array([[x, y, b.max[2]] for x in xs for y in ys])
     seen = np.zeros(len(roof), bool)
     for w in _captures(m, "roof"):
@@ -123,16 +151,20 @@ def test_captures_cover_facades_and_roof_at_target_overlap(req):
     assert seen.all(), f"{(~seen).sum()} roof points are seen by no image"
 
 
-def _check_neighbour_overlap(cam, caps, y_wall, req):
-    """Each image shares >= the target fraction of its footprint with its right and upper neighbours."""
+def _check_neighbour_overlap(cam, caps, wall, req, along=0):
+    """Each image shares >= the target fraction of its footprint with its next neighbours along the row and up.
+
+    ``along``: world axis of the rows (0: x on the front and back; 1: y on the side facades); the wall is the
+    plane where the other horizontal axis equals ``wall``."""
     pos = np.array([w.position for w in caps])
+    normal = 1 - along
     grid = np.array([[u, v] for u in np.linspace(0, cam.width - 1, 21) for v in np.linspace(0, cam.height - 1, 21)])
     for w in caps:
         T = Pose.from_yaw_pitch(w.position, math.radians(w.yaw_deg), math.radians(w.pitch_deg))
-        depth = abs(w.position[1] - y_wall)
+        depth = abs(w.position[normal] - wall)
         on_wall = T.apply(cam.unproject(grid, depth))
-        same_row = np.where((np.abs(pos[:, 2] - w.position[2]) < 1e-6) & (pos[:, 0] > w.position[0] + 1e-9))[0]
-        above = np.where((np.abs(pos[:, 0] - w.position[0]) < 1e-6) & (pos[:, 2] > w.position[2] + 1e-9))[0]
+        same_row = np.where((np.abs(pos[:, 2] - w.position[2]) < 1e-6) & (pos[:, along] > w.position[along] + 1e-9))[0]
+        above = np.where((np.abs(pos[:, along] - w.position[along]) < 1e-6) & (pos[:, 2] > w.position[2] + 1e-9))[0]
         for group, o in ((same_row, req.overlap if req.overlap_horizontal is None else req.overlap_horizontal),
                          (above, req.overlap)):
             if len(group) == 0:
