@@ -94,3 +94,16 @@ def test_geofence_covers_the_side_facade_flight(mission):
         assert vol.contains(plan.positions).all()
     v0 = _flight_volume(mission.drones[0], mission.building, D)
     assert not v0.contains(mission.drones[1].positions[mission.drones[1].positions[:, 0] > 8.0]).any()
+
+
+def test_wall_distance_is_ignored_while_the_camera_still_turns_towards_the_wall(mission):
+    plan = mission.drones[0]
+    f = _follower(plan)
+    first_row = next(i for i, w in enumerate(plan.waypoints) if w.segment == "left" and not w.bridge and w.capture)
+    f.index = first_row
+    p = f.positions[first_row]
+    # coming from the 45-degree corner view: the reading along the slanted view is long, not the wall's distance
+    f.observe_wall_distance(D * 1.4, wanted_m=D, p_world_est=p, yaw_est_rad=np.radians(-40.0))
+    assert f._offset_m["left"] == 0.0
+    f.observe_wall_distance(D + 0.5, wanted_m=D, p_world_est=p, yaw_est_rad=np.radians(3.0))
+    assert f._offset_m["left"] == pytest.approx(0.5)

@@ -42,6 +42,10 @@ class FollowerConfig:
     """Fraction of the measured wall-distance error applied to the target per update (low-pass)."""
     max_distance_correction_m: float = 2.0
     """Largest shift of the facade target along the viewing direction, metres."""
+    distance_max_yaw_error_rad: float = np.radians(10.0)
+    """Wall-distance readings count only while the camera heads within this of the waypoint's planned yaw: a
+    camera still turning towards the wall (after a 45-degree corner view) reads a slanted, longer distance
+    and would pull the drone in, rad."""
 
 
 @dataclass
@@ -115,14 +119,19 @@ class WaypointFollower:
             p[:2] += self._offset_m[self.segments[i]] * np.array([np.cos(yaw), np.sin(yaw)])
         return p
 
-    def observe_wall_distance(self, measured_m: float | None, wanted_m: float, p_world_est: np.ndarray) -> None:
-        """Feed a wall-distance measurement (metres along the view) taken at the estimated position.
+    def observe_wall_distance(self, measured_m: float | None, wanted_m: float, p_world_est: np.ndarray,
+                              yaw_est_rad: float | None = None) -> None:
+        """Feed a wall-distance measurement (metres along the view) taken at the estimated position (and, if
+        known, the estimated camera heading: readings while it is still turning are ignored).
 
         The wanted offset of the target along the viewing direction is where the drone is now plus the
         distance error; it is low-pass filtered. (Integrating the error instead winds up while the drone
         is still moving and makes it swing in and out.)
         """
         if measured_m is None or not np.isfinite(measured_m) or not self.keeps_distance():
+            return
+        if yaw_est_rad is not None and abs(wrap_angle(float(self.yaw_rad[self.index]) - yaw_est_rad)) \
+                > self.cfg.distance_max_yaw_error_rad:
             return
         yaw = self.yaw_rad[self.index]
         f = np.array([np.cos(yaw), np.sin(yaw)])

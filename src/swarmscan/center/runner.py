@@ -191,7 +191,7 @@ class DronePilot:
         if cfg.keep_distance and self.follower.keeps_distance():
             d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m)
             if d is not None:
-                self.follower.observe_wall_distance(d, self.runner.distance_m, p)
+                self.follower.observe_wall_distance(d, self.runner.distance_m, p, yaw_est_rad=yaw)
                 log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,
                              self.follower.distance_offset_m)
         if cfg.detect_edges:
