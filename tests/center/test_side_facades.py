@@ -107,3 +107,24 @@ def test_wall_distance_is_ignored_while_the_camera_still_turns_towards_the_wall(
     assert f._offset_m["left"] == 0.0
     f.observe_wall_distance(D + 0.5, wanted_m=D, p_world_est=p, yaw_est_rad=np.radians(3.0))
     assert f._offset_m["left"] == pytest.approx(0.5)
+
+
+def test_a_neighbouring_facade_seen_aslant_is_not_taken_for_the_wall():
+    from types import SimpleNamespace
+
+    from swarmscan.center.runner import MissionRunner
+    from swarmscan.geometry import CameraIntrinsics, Pose
+    from swarmscan.perception.wall_distance import WallDistanceConfig
+
+    cam = CameraIntrinsics.from_fov(640, 480, np.radians(90.0), np.radians(70.0))
+    runner = SimpleNamespace(online_map=None, ground_z_m=0.0, roof_clearance_m=0.15, distance_m=D,
+                             wall_config=WallDistanceConfig(max_depth_m=12.0), wall_normal_tol_rad=np.radians(35.0))
+    rng = np.random.default_rng(0)
+    T = Pose.from_yaw_pitch(np.array([-D, 10.0, 2.0]), 0.0, 0.0)  # on the left side, past the back corner
+    left = np.stack([np.zeros(300), rng.uniform(8.0, 10.0, 300), rng.uniform(0.5, 4.0, 300)], 1)
+    back = np.stack([rng.uniform(0.0, 6.0, 300), np.full(300, 10.0 - 2.5), rng.uniform(0.5, 4.0, 300)], 1)
+    wall = SimpleNamespace(visible_points_world=left)
+    aslant = SimpleNamespace(visible_points_world=back)
+    assert MissionRunner.wall_distance(runner, T, cam, wall, None, 0.0) == pytest.approx(D, abs=0.05)
+    assert MissionRunner.wall_distance(runner, T, cam, aslant, None, None) is not None  # read as a far wall ...
+    assert MissionRunner.wall_distance(runner, T, cam, aslant, None, 0.0) is None  # ... unless its normal is checked

@@ -30,6 +30,7 @@ from swarmscan.drones.interface import Drone
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 from swarmscan.perception.wall_distance import WallDistanceConfig, estimate_wall_distance
+from swarmscan.planning.mission import FACADE_YAW_DEG
 
 log = logging.getLogger(__name__)
 
@@ -189,7 +190,8 @@ class DronePilot:
         safety = self.runner.safety
         safety.update_position(self.drone_id, p)
         if cfg.keep_distance and self.follower.keeps_distance():
-            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m)
+            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m,
+                                          wall_normal_yaw_rad=np.radians(FACADE_YAW_DEG[self.follower.segment]))
             if d is not None:
                 self.follower.observe_wall_distance(d, self.runner.distance_m, p, yaw_est_rad=yaw)
                 log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,
@@ -327,6 +329,9 @@ class MissionRunner:
         """Points less than this below the roof line are not taken as the wall (parapet, roof edge), metres."""
         self.rough_roof_z_m = float(mission.building.max[2])
         """The planner's (rough) roof height, metres."""
+        self.wall_normal_tol_rad = np.radians(35.0)
+        """A wall-distance reading counts for a facade only if the fitted surface faces the camera's side this
+        closely (the plan's facades are axis-aligned; an uneven wall's fitted plane stays within it)."""
         reach_m = self.distance_m + self.config.follower.max_distance_correction_m + 1.0
         self.wall_config = WallDistanceConfig(max_depth_m=reach_m)
         """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
@@ -344,12 +349,15 @@ class MissionRunner:
         self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
 
     def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None,
-                      roof_z_m: float | None = None) -> float | None:
+                      roof_z_m: float | None = None, wall_normal_yaw_rad: float | None = None) -> float | None:
         """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map.
 
         Only points between the ground and the roof line (``roof_z_m``: detected, else the rough bound) can
         be the wall: on the top rows the camera sees mostly the roof behind the wall's edge, which would
-        otherwise read as a far wall and pull the drone in.
+        otherwise read as a far wall and pull the drone in. With ``wall_normal_yaw_rad`` (the heading that
+        looks straight at the wall being scanned) a surface whose fitted normal is more than
+        ``wall_normal_tol_rad`` off it is not that wall: at the end of a row past the building's corner the
+        camera sees the neighbouring facade at a grazing angle, farther away, and would pull the drone in.
         """
         pts = getattr(estimate, "visible_points_world", None)
         if (pts is None or len(pts) < 10) and self.online_map is not None:
@@ -365,6 +373,11 @@ class MissionRunner:
         wd = estimate_wall_distance(pts, T_world_cam, intrinsics, self.wall_config)
         if not wd.ok or (np.all(np.isfinite(wd.normal_world)) and abs(wd.normal_world[2]) > 0.7):
             return None  # no estimate, or the surface ahead is horizontal (roof, ground): not a wall
+        if wall_normal_yaw_rad is not None and np.all(np.isfinite(wd.normal_world)):
+            n = wd.normal_world[:2]
+            look = np.array([np.cos(wall_normal_yaw_rad), np.sin(wall_normal_yaw_rad)])
+            if float(-n @ look) < np.cos(self.wall_normal_tol_rad) * float(np.linalg.norm(n)):
+                return None  # another facade seen aslant (past a corner), not the wall being scanned
         # the nearest surface holding a fair share of the view: a balcony ahead shortens it (back off)
         return wd.distance_m
 
