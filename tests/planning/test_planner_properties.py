@@ -88,14 +88,12 @@ def test_facade_waypoints_keep_distance_d_and_rows_are_h_apart(req):
                 assert abs(w.yaw_deg + 90.0) < 1e-9 and w.pitch_deg == 0.0
             elif w.segment == "roof" and w.capture and not w.bridge:
                 assert abs(w.position[2] - (b.max[2] + D)) < 1e-9 and w.pitch_deg == req.roof_pitch_deg
-            elif w.segment == "left" and not w.bridge:  # side facades: rows D beyond the x ends, facing in
+            elif w.segment == "left" and w.capture and not w.bridge:  # side rows: D beyond the x ends, facing in
                 assert abs(w.position[0] - (b.min[0] - D)) < 1e-9
-                if w.capture:
-                    assert abs(w.yaw_deg) < 1e-9 and w.pitch_deg == 0.0
-            elif w.segment == "right" and not w.bridge:
+                assert abs(w.yaw_deg) < 1e-9 and w.pitch_deg == 0.0
+            elif w.segment == "right" and w.capture and not w.bridge:
                 assert abs(w.position[0] - (b.max[0] + D)) < 1e-9
-                if w.capture:
-                    assert abs(w.yaw_deg - 180.0) < 1e-9 and w.pitch_deg == 0.0
+                assert abs(w.yaw_deg - 180.0) < 1e-9 and w.pitch_deg == 0.0
         sides = {w.segment for w in d.waypoints} & {"left", "right"}
         k = m.drones.index(d)
         assert sides == {s for s, mine in (("left", k == 0), ("right", k == len(m.drones) - 1)) if mine}

@@ -71,27 +71,42 @@ def test_a_single_drone_flies_both_side_facades():
     assert m.deconfliction["min_distance_to_building_m"] == pytest.approx(5.0)
 
 
-def test_corner_views_look_at_the_building_edges_at_45_degrees_and_see_both_walls():
+def test_corner_views_turn_in_30_degree_steps_aim_at_the_edges_and_keep_their_distance():
     m = plan_mission(_req())
     D = 5.0
-    for d, side, x_wall in ((m.drones[0], "left", 0.0), (m.drones[2], "right", 60.0)):
-        corners = [w for w in d.waypoints if w.segment == side and w.bridge]
-        assert len(corners) == 2 and all(w.capture and w.pitch_deg == 0.0 for w in corners)
-        for w in corners:
+    for d, side, x_wall, side_yaw in ((m.drones[0], "left", 0.0, 0.0), (m.drones[2], "right", 60.0, 180.0)):
+        wps = d.waypoints
+        corners = [i for i, w in enumerate(wps) if w.segment == side and w.bridge]
+        assert len(corners) == 4 and all(wps[i].capture and wps[i].pitch_deg == 0.0 for i in corners)
+        for i in corners:
+            w = wps[i]
             y_edge = 0.0 if w.position[1] < 20.0 else 40.0
             edge = np.array([x_wall, y_edge])
-            assert np.linalg.norm(w.position[:2] - edge) == pytest.approx(D * math.sqrt(2))
+            assert np.linalg.norm(w.position[:2] - edge) == pytest.approx(D * math.sqrt(1.25))
             T = Pose.from_yaw_pitch(w.position, math.radians(w.yaw_deg), 0.0)
             view = T.R[:, 2][:2]
             to_edge = (edge - w.position[:2]) / np.linalg.norm(edge - w.position[:2])
-            assert view @ to_edge == pytest.approx(1.0)
+            assert math.degrees(math.acos(min(1.0, view @ to_edge))) < 5.0  # aimed at the edge
             # a point of each wall 2 m from the edge, at the capture's height, is in the image
             inward = np.sign(20.0 - y_edge)
             along_x = 1.0 if side == "left" else -1.0
-            pts = np.array([[x_wall, y_edge + 2.0 * inward, w.position[2]], [x_wall + 2.0 * along_x, y_edge,
-                                                                             w.position[2]]])
+            pts = np.array([[x_wall, y_edge + 2.0 * inward, w.position[2]],
+                            [x_wall + 2.0 * along_x, y_edge, w.position[2]]])
             uv, z = m.camera.project(T.inverse().apply(pts))
             assert np.all(z > 0) and np.all((uv >= 0) & (uv < [m.camera.width, m.camera.height]))
+        # in flight order the view turns by 30 degrees at a time from the front/back facade to the side
+        for run in (corners[:2], corners[2:]):
+            before = next(w for w in wps[run[0] - 1::-1] if w.capture)  # legs carry the next capture's yaw
+            after = next(w for w in wps[run[1] + 1:] if w.capture) if run[1] + 1 < len(wps) and \
+                any(w.capture for w in wps[run[1] + 1:]) else None
+            if after is None:  # the side is the last part: the way home looks at the front
+                after = type(before)(0.0, before.position, 90.0 if before.position[1] < 20 else -90.0, 0.0,
+                                     "return", False)
+            yaws = [before.yaw_deg] + [wps[i].yaw_deg for i in run] + [after.yaw_deg]
+            steps = [abs((b - a + 180.0) % 360.0 - 180.0) for a, b in zip(yaws, yaws[1:], strict=False)]
+            assert steps == pytest.approx([30.0, 30.0, 30.0]), yaws
+            assert side_yaw in (round(before.yaw_deg) % 360, round(after.yaw_deg) % 360)
+    assert m.deconfliction["min_distance_to_building_m"] == pytest.approx(D)
     none = plan_mission(_req(corner_captures=False))
     assert not any(w.bridge and w.segment in ("left", "right") for d in none.drones for w in d.waypoints)
 

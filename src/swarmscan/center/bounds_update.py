@@ -31,12 +31,14 @@ class TrimmedPath:
 def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
               capture: np.ndarray, start: int, x_min: float | None = None, x_max: float | None = None,
               roof_z: float | None = None, row_step_m: float = 1.0, distance_m: float = 5.0,
-              min_spacing_m: float = 0.05, wall_view: np.ndarray | None = None) -> TrimmedPath:
+              min_spacing_m: float = 0.05, wall_view: np.ndarray | None = None,
+              rough_x_min: float | None = None, rough_x_max: float | None = None) -> TrimmedPath:
     """Clip the waypoints from index ``start`` on to the detected building extent.
 
     * ``x_min`` / ``x_max``: detected vertical borders; front, back and roof waypoints are clipped to them;
-      side facade waypoints (``left``/``right``, which lie D beyond the rough x ends) move in with the wall:
-      no nearer than D outside the detected border, so their distance D is kept, not cut.
+      side facade waypoints (``left``/``right``, which lie D beyond the rough x ends) beyond a detected border
+      move in with the wall, by the border's distance from the rough bound ``rough_x_min`` / ``rough_x_max``
+      (corner views keep aiming at the edge); without the rough bound, to D outside the detected border.
     * ``roof_z``: detected roof height; facade rows (front, back and sides) more than half a row above it are
       dropped, the roof snake is lowered to ``roof_z + distance_m``. On the side facades only captures that
       look straight at the wall (``wall_view`` (N,) bool; None: none known) are row points that may be dropped;
@@ -53,10 +55,12 @@ def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray,
             if x_min is not None:
                 P[i, 0] = max(P[i, 0], x_min)
         elif seg in SIDE_SEGMENTS:  # by position, not label: a leg into one side may pass the other's corner
-            if x_max is not None:
-                P[i, 0] = min(P[i, 0], x_max + distance_m)
-            if x_min is not None:
-                P[i, 0] = max(P[i, 0], x_min - distance_m)
+            if x_max is not None and P[i, 0] > x_max:
+                P[i, 0] = P[i, 0] + (x_max - rough_x_max) if rough_x_max is not None \
+                    else min(P[i, 0], x_max + distance_m)
+            if x_min is not None and P[i, 0] < x_min:
+                P[i, 0] = P[i, 0] + (x_min - rough_x_min) if rough_x_min is not None \
+                    else max(P[i, 0], x_min - distance_m)
         if roof_z is not None:
             side_row = seg in SIDE_SEGMENTS and wall_view is not None and bool(capture[i]) and bool(wall_view[i])
             if seg in SIDE_SEGMENTS and not side_row:

@@ -292,7 +292,9 @@ class DronePilot:
         wall_view = np.array([f.keeps_distance(i) for i in range(len(f.positions))], bool)
         tp = trim_path(f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture, start=f.index,
                        x_min=x_min, x_max=x_max, roof_z=roof_z, row_step_m=self.runner.row_step_m,
-                       distance_m=self.runner.distance_m, wall_view=wall_view)
+                       distance_m=self.runner.distance_m, wall_view=wall_view,
+                       rough_x_min=float(self.runner.rough_bounds.min[0]),
+                       rough_x_max=float(self.runner.rough_bounds.max[0]))
         kept_before = f.index  # waypoints before the current index are untouched by trim_path
         f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture = (tp.positions, tp.yaw_rad, tp.pitch_rad,
                                                                       tp.segments, tp.capture)

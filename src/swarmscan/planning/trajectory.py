@@ -14,8 +14,8 @@ Geometry of one drone's scan, for a sub-area slab ``[x_lo, x_hi]`` of the buildi
   (camera yaw 0° + A) and ``x = x_max + D`` (yaw 180° + A), rows at the front's heights, captures along y
   spaced like the front's along x. The drone of the first sub-area flies the left one, the drone of the last
   sub-area the right one, after its back facade: its way home to the base in front runs past that side of
-  the building anyway. A capture at each end of a side snake looks at the building's vertical corner at 45°
-  (:func:`corner_capture`) so photogrammetry can chain the side's images to the back's and the front's.
+  the building anyway. Two captures at each end of a side snake look at the building's vertical corner at
+  30° and 60° (:func:`corner_captures`) so photogrammetry can chain the side's images to the back's and front's.
 
 Between parts the drone first climbs to ``z_max + D`` and then moves horizontally, so no straight leg
 comes closer than D to the building's edges; legs to and from a side facade instead go round the building
@@ -261,25 +261,34 @@ def side_rows(grid: ScanGrid, side: str, row_indices: list[int], from_back: bool
     return out
 
 
-def corner_capture(grid: ScanGrid, side: str, end: str, z_m: float) -> RawPoint:
-    """A capture from the ring's corner beyond the building's vertical edge between side facade ``side`` and
-    facade ``end`` (``front`` or ``back``), at height ``z_m``, looking at the edge (45 degrees to both walls).
+def corner_captures(grid: ScanGrid, side: str, end: str, z_m: float, leaving: bool) -> list[RawPoint]:
+    """Captures round the building's vertical edge between side facade ``side`` and facade ``end`` (``front``
+    or ``back``) at height ``z_m``, in flight order (``leaving``: from the side towards ``end``).
 
-    It sees both walls, each at 45 degrees: half-way between a side image and a front/back image, so feature
-    matching can chain them. A linking capture like the roof bridges (``bridge`` flag); the yaw offset A does
-    not apply (it aims at the edge).
+    The side's images look 90 degrees away from the front's and back's, too far for feature matching, so
+    photogrammetry would put each side in a model of its own. Two views turned by 30 and 60 degrees, each
+    aimed at the edge, chain them in 30-degree steps like the roof bridges: one on the ``end`` facade's row
+    line D/2 beyond the edge, one on the side's row line D/2 beyond the edge. Both are more than D from the
+    building, and so is the straight leg between them. Linking captures (``bridge`` flag), segment ``side``;
+    the yaw offset A does not apply (they aim at the edge).
     """
-    x = side_x_m(grid, side)
-    y = grid.y_front_m if end == "front" else grid.y_back_m
-    dx = 1.0 if side == "left" else -1.0
-    dy = 1.0 if end == "front" else -1.0
-    yaw = math.degrees(math.atan2(dy, dx))
-    return RawPoint(np.array([x, y, z_m]), yaw, 0.0, side, True, True)
+    D = grid.geometry.distance_m
+    sx = -1.0 if side == "left" else 1.0  # outwards along x
+    sy = 1.0 if end == "back" else -1.0  # outwards along y
+    x_edge = side_x_m(grid, side) - sx * D
+    y_edge = (grid.y_back_m if end == "back" else grid.y_front_m) - sy * D
+    end_yaw = -90.0 if end == "back" else 90.0
+    turn = (SIDE_YAW_DEG[side] - end_yaw + 180.0) % 360.0 - 180.0  # +-90: from the end facade's view to the side's
+    near_end = RawPoint(np.array([x_edge + sx * 0.5 * D, y_edge + sy * D, z_m]), end_yaw + turn / 3.0, 0.0,
+                        side, True, True)
+    near_side = RawPoint(np.array([x_edge + sx * D, y_edge + sy * 0.5 * D, z_m]), end_yaw + 2.0 * turn / 3.0, 0.0,
+                         side, True, True)
+    return [near_side, near_end] if leaving else [near_end, near_side]
 
 
 def side_part(grid: ScanGrid, side: str, from_back: bool, upward: bool, corners: bool = True) -> list[RawPoint]:
     """The scan of side facade ``side``: every row bottom to top (``upward``) or top to bottom, starting at
-    its back or front end; with ``corners``, a :func:`corner_capture` at the ends where it starts and finishes."""
+    its back or front end; with ``corners``, :func:`corner_captures` at the ends where it starts and finishes."""
     rows = list(range(len(grid.zs)))
     if not upward:
         rows = rows[::-1]
@@ -288,9 +297,9 @@ def side_part(grid: ScanGrid, side: str, from_back: bool, upward: bool, corners:
         return pts
     end_y = float(pts[-1].position[1])
     finish = "back" if abs(end_y - grid.ys_side[-1]) < abs(end_y - grid.ys_side[0]) else "front"
-    entry = corner_capture(grid, side, "back" if from_back else "front", float(grid.zs[rows[0]]))
-    leave = corner_capture(grid, side, finish, float(grid.zs[rows[-1]]))
-    return [entry, *pts, leave]
+    entry = corner_captures(grid, side, "back" if from_back else "front", float(grid.zs[rows[0]]), leaving=False)
+    leave = corner_captures(grid, side, finish, float(grid.zs[rows[-1]]), leaving=True)
+    return [*entry, *pts, *leave]
 
 
 def _ring(grid: ScanGrid) -> tuple[float, float, float, float]:
@@ -308,7 +317,9 @@ def on_ring(p: np.ndarray, grid: ScanGrid, tol: float = _EPS) -> bool:
 
 
 def _is_side(p: np.ndarray, grid: ScanGrid) -> bool:
-    return on_ring(p, grid) and min(abs(p[0] - grid.x_left_m), abs(p[0] - grid.x_right_m)) <= _EPS
+    """On the ring beyond one of the building's x ends (a side facade's row line, or a corner view)."""
+    D = grid.geometry.distance_m
+    return on_ring(p, grid) and (p[0] < grid.x_left_m + D - _EPS or p[0] > grid.x_right_m - D + _EPS)
 
 
 def _ring_s(p: np.ndarray, grid: ScanGrid) -> float:

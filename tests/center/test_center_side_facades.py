@@ -36,7 +36,7 @@ def test_side_rows_keep_distance_but_corner_views_do_not(mission):
         f = _follower(plan)
         rows = [i for i, w in enumerate(plan.waypoints) if w.segment == side and w.capture and not w.bridge]
         corners = [i for i, w in enumerate(plan.waypoints) if w.segment == side and w.bridge]
-        assert rows and len(corners) == 2
+        assert rows and len(corners) == 4
         assert all(f.keeps_distance(i) for i in rows)
         assert not any(f.keeps_distance(i) for i in corners)
         f.index = rows[0]
@@ -45,7 +45,7 @@ def test_side_rows_keep_distance_but_corner_views_do_not(mission):
         np.testing.assert_allclose(f.target()[:2], p[:2] + normal, atol=1e-9)
         np.testing.assert_allclose(f.target(corners[0]), f.positions[corners[0]])  # corner views stay put
         f.index = corners[0]
-        f.observe_wall_distance(D * np.sqrt(2), wanted_m=D, p_world_est=f.positions[corners[0]])
+        f.observe_wall_distance(D * 1.3, wanted_m=D, p_world_est=f.positions[corners[0]])
         assert f._offset_m[side] == pytest.approx(1.0)  # a diagonal reading does not feed the wall's offset
         front = next(i for i, w in enumerate(plan.waypoints) if w.segment == "front")
         np.testing.assert_allclose(f.target(front), f.positions[front])  # the front keeps its own offset
@@ -54,14 +54,21 @@ def test_side_rows_keep_distance_but_corner_views_do_not(mission):
 def test_corner_trim_moves_the_side_facade_in_with_the_wall(mission):
     d0, d1 = mission.drones
     f = _follower(d0)
-    t = trim_path(*_arrays(f), start=0, x_min=1.0, distance_m=D)
+    before = np.array([p for p, s in zip(f.positions, f.segments, strict=True) if s == "left"])
+    t = trim_path(*_arrays(f), start=0, x_min=1.0, distance_m=D, rough_x_min=0.0, rough_x_max=14.0)
     left = np.array([p for p, s in zip(t.positions, t.segments, strict=True) if s == "left"])
-    assert np.allclose(left[:, 0], 1.0 - D)  # D from the detected wall, not cut to x_min
+    np.testing.assert_allclose(left[:, 0], before[:, 0] + 1.0)  # in with the wall, not cut to x_min
     assert t.capture.sum() == f.capture.sum()
+    rows = [p for p, s, y in zip(t.positions, t.segments, t.yaw_rad, strict=True) if s == "left" and abs(y) < 1e-9]
+    assert np.allclose(np.array(rows)[:, 0], 1.0 - D)  # the rows D from the detected wall
+    t = trim_path(*_arrays(f), start=0, x_min=1.0, distance_m=D)  # without the rough bound: no nearer than D
+    left = np.array([p for p, s in zip(t.positions, t.segments, strict=True) if s == "left"])
+    assert left[:, 0].max() <= 1.0 - 0.5 * D + 1e-9 and np.isclose(left[:, 0].min(), 1.0 - D)
     g = _follower(d1)
-    t = trim_path(*_arrays(g), start=0, x_min=1.0, x_max=12.5, distance_m=D)
+    before = np.array([p for p, s in zip(g.positions, g.segments, strict=True) if s == "right"])
+    t = trim_path(*_arrays(g), start=0, x_min=1.0, x_max=12.5, distance_m=D, rough_x_min=0.0, rough_x_max=14.0)
     right = np.array([p for p, s in zip(t.positions, t.segments, strict=True) if s == "right"])
-    assert np.allclose(right[:, 0], 12.5 + D)
+    np.testing.assert_allclose(right[:, 0], before[:, 0] - 1.5)
     front = np.array([p for p, s in zip(t.positions, t.segments, strict=True) if s == "front"])
     assert front[:, 0].max() <= 12.5 + 1e-9
 
@@ -102,7 +109,7 @@ def test_wall_distance_is_ignored_while_the_camera_still_turns_towards_the_wall(
     first_row = next(i for i, w in enumerate(plan.waypoints) if w.segment == "left" and not w.bridge and w.capture)
     f.index = first_row
     p = f.positions[first_row]
-    # coming from the 45-degree corner view: the reading along the slanted view is long, not the wall's distance
+    # coming from a corner view: the reading along the slanted view is long, not the wall's distance
     f.observe_wall_distance(D * 1.4, wanted_m=D, p_world_est=p, yaw_est_rad=np.radians(-40.0))
     assert f._offset_m["left"] == 0.0
     f.observe_wall_distance(D + 0.5, wanted_m=D, p_world_est=p, yaw_est_rad=np.radians(3.0))
