@@ -42,7 +42,7 @@ def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray,
     * ``roof_z``: detected roof height; facade rows (front, back and sides) more than half a row above it are
       dropped, the roof snake is lowered to ``roof_z + distance_m``. On the side facades only captures that
       look straight at the wall (``wall_view`` (N,) bool; None: none known) are row points that may be dropped;
-      their legs round the building's corners and the 45-degree corner views are lowered to ``roof_z`` instead.
+      their legs round the building's corners and the corner views are lowered to ``roof_z`` instead.
     Consecutive waypoints that end up closer than ``min_spacing_m`` merge (keeping any capture flag).
     """
     P = np.asarray(positions, float).copy()

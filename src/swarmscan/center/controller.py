@@ -44,7 +44,7 @@ class FollowerConfig:
     """Largest shift of the facade target along the viewing direction, metres."""
     distance_max_yaw_error_rad: float = np.radians(10.0)
     """Wall-distance readings count only while the camera heads within this of the waypoint's planned yaw: a
-    camera still turning towards the wall (after a 45-degree corner view) reads a slanted, longer distance
+    camera still turning towards the wall (after a corner view) reads a slanted, longer distance
     and would pull the drone in, rad."""
 
 
@@ -102,7 +102,7 @@ class WaypointFollower:
 
     def keeps_distance(self, i: int | None = None) -> bool:
         """Whether waypoint ``i`` (default: the current one) is on a wall (front, back, left, right) and looks
-        straight at it: there the distance D is measured and kept. A 45-degree corner view, or a leg whose
+        straight at it: there the distance D is measured and kept. A corner view, or a leg whose
         camera already turns to one, would measure the distance to the corner along the diagonal."""
         i = min(self.index if i is None else i, len(self.segments) - 1)
         seg = self.segments[i]

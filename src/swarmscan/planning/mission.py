@@ -59,7 +59,7 @@ class Waypoint:
     """Battery sortie index (0 when the whole plan is one flight)."""
     bridge: bool = False
     """A linking capture: at an intermediate gimbal pitch over a roof edge (links facade and roof images), or
-    at 45 degrees to a building corner at the end of a side facade (links the side to front or back)."""
+    turned 30 or 60 degrees towards a building corner at the end of a side facade (links it to front or back)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(3))

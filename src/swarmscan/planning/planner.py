@@ -94,8 +94,8 @@ class PlanRequest:
     """Also scan the two side facades (x ends; not in the paper, whose plan leaves them ~5 % covered although
     they are a quarter of the surface): the first sub-area's drone the left one, the last one's the right one."""
     corner_captures: bool = True
-    """With side facades: a 45-degree capture of the building's corner at both ends of each side snake, so
-    photogrammetry can chain the side to the front and back (battery sorties have none)."""
+    """With side facades: two captures of the building's corner (views turned 30 and 60 degrees) at both ends
+    of each side snake, so photogrammetry can chain the side to the front and back (battery sorties have none)."""
 
     def resolved_camera(self) -> CameraIntrinsics:
         if self.camera is not None:

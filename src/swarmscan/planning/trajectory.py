@@ -85,8 +85,8 @@ class ScanGeometry:
     """Gimbal pitches of the bridge captures where the view turns from the front facade to the roof (and,
     reversed, from the roof to the back facade); empty: none, as in the paper."""
     corner_captures: bool = True
-    """A 45-degree capture of the building's vertical corner at each end of a side facade's snake: the side's
-    images look 90 degrees away from the front's and back's, too far apart for feature matching."""
+    """Two captures of the building's vertical corner (30 and 60 degrees) at each end of a side facade's snake:
+    the side's images look 90 degrees away from the front's and back's, too far apart for feature matching."""
 
     @property
     def H_max_m(self) -> float:
