@@ -68,7 +68,9 @@ def test_edge_detection_shortens_the_flight_when_bounds_are_too_large(tmp_path):
     from swarmscan.pipeline.simulate import SimulationOptions, run_simulation
     from swarmscan.sim.world import build_world
 
-    scenario = tiny_scenario(n_drones=1, rough_bounds_margin_m=2.5)
+    # the paper's plan: trimming shortens front, roof and back; a lone drone's side facades (trimming cannot
+    # shorten them along y) would dilute the saving and double the flight (side trimming: tests/center)
+    scenario = tiny_scenario(n_drones=1, rough_bounds_margin_m=2.5, side_facades=False)
     base = SimulationOptions()
     flights = {}
     for name, detect in (("off", False), ("on", True)):

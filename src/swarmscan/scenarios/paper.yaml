@@ -40,6 +40,8 @@ mission:
   rough_bounds_margin_m: 2.0
   takeoff_height_m: 2.0
   min_separation_m: 3.0
+  # the paper's plan (section 4.2) has no side facades; with them the outer drones' snakes exceed its battery
+  side_facades: false
 placement:
   position_std_m: 0.3
   yaw_std_deg: 3.0
