@@ -125,13 +125,22 @@ def test_a_neighbouring_facade_seen_aslant_is_not_taken_for_the_wall():
 
     cam = CameraIntrinsics.from_fov(640, 480, np.radians(90.0), np.radians(70.0))
     runner = SimpleNamespace(online_map=None, ground_z_m=0.0, roof_clearance_m=0.15, distance_m=D,
-                             wall_config=WallDistanceConfig(max_depth_m=12.0), wall_normal_tol_rad=np.radians(35.0))
+                             wall_config=WallDistanceConfig(max_depth_m=12.0), wall_normal_tol_rad=np.radians(35.0),
+                             rough_bounds=Box3(np.zeros(3), np.array([14.0, 10.0, 7.0])))
+    runner._axis_meets_wall = lambda T, seg: MissionRunner._axis_meets_wall(runner, T, seg)
     rng = np.random.default_rng(0)
     T = Pose.from_yaw_pitch(np.array([-D, 10.0, 2.0]), 0.0, 0.0)  # on the left side, past the back corner
     left = np.stack([np.zeros(300), rng.uniform(8.0, 10.0, 300), rng.uniform(0.5, 4.0, 300)], 1)
     back = np.stack([rng.uniform(0.0, 6.0, 300), np.full(300, 10.0 - 2.5), rng.uniform(0.5, 4.0, 300)], 1)
     wall = SimpleNamespace(visible_points_world=left)
     aslant = SimpleNamespace(visible_points_world=back)
-    assert MissionRunner.wall_distance(runner, T, cam, wall, None, 0.0) == pytest.approx(D, abs=0.05)
+    assert MissionRunner.wall_distance(runner, T, cam, wall, None, "left") == pytest.approx(D, abs=0.05)
     assert MissionRunner.wall_distance(runner, T, cam, aslant, None, None) is not None  # read as a far wall ...
-    assert MissionRunner.wall_distance(runner, T, cam, aslant, None, 0.0) is None  # ... unless its normal is checked
+    assert MissionRunner.wall_distance(runner, T, cam, aslant, None, "left") is None  # ... unless its normal is checked
+    # beyond the wall's end (a corner view's leg), balconies of the back facade seen end-on face the camera like
+    # the wall does but lie farther: no reading while the optical axis misses the wall
+    T_out = Pose.from_yaw_pitch(np.array([-D, 11.5, 2.0]), 0.0, 0.0)
+    ends = SimpleNamespace(visible_points_world=np.stack([np.full(300, 2.5), rng.uniform(9.5, 13.5, 300),
+                                                          rng.uniform(0.5, 4.0, 300)], 1))
+    assert MissionRunner.wall_distance(runner, T_out, cam, ends, None, None) is not None
+    assert MissionRunner.wall_distance(runner, T_out, cam, ends, None, "left") is None

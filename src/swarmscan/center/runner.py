@@ -191,7 +191,7 @@ class DronePilot:
         safety.update_position(self.drone_id, p)
         if cfg.keep_distance and self.follower.keeps_distance():
             d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m,
-                                          wall_normal_yaw_rad=np.radians(FACADE_YAW_DEG[self.follower.segment]))
+                                          wall_segment=self.follower.segment)
             if d is not None:
                 self.follower.observe_wall_distance(d, self.runner.distance_m, p, yaw_est_rad=yaw)
                 log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,
@@ -351,16 +351,19 @@ class MissionRunner:
         self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
 
     def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None,
-                      roof_z_m: float | None = None, wall_normal_yaw_rad: float | None = None) -> float | None:
+                      roof_z_m: float | None = None, wall_segment: str | None = None) -> float | None:
         """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map.
 
         Only points between the ground and the roof line (``roof_z_m``: detected, else the rough bound) can
         be the wall: on the top rows the camera sees mostly the roof behind the wall's edge, which would
-        otherwise read as a far wall and pull the drone in. With ``wall_normal_yaw_rad`` (the heading that
-        looks straight at the wall being scanned) a surface whose fitted normal is more than
-        ``wall_normal_tol_rad`` off it is not that wall: at the end of a row past the building's corner the
-        camera sees the neighbouring facade at a grazing angle, farther away, and would pull the drone in.
+        otherwise read as a far wall and pull the drone in. With ``wall_segment`` (the wall being scanned:
+        front, back, left, right) the reading counts only if the optical axis meets that wall's rectangle in
+        the rough bounds, and a surface whose fitted normal is more than ``wall_normal_tol_rad`` off the wall's
+        is not that wall: past the building's corner (a side facade's corner views, a row's end) the camera sees
+        the neighbouring facade aslant, or its balconies end-on, farther away, and would pull the drone in.
         """
+        if wall_segment is not None and not self._axis_meets_wall(T_world_cam, wall_segment):
+            return None
         pts = getattr(estimate, "visible_points_world", None)
         if (pts is None or len(pts) < 10) and self.online_map is not None:
             c = T_world_cam.t
@@ -375,13 +378,26 @@ class MissionRunner:
         wd = estimate_wall_distance(pts, T_world_cam, intrinsics, self.wall_config)
         if not wd.ok or (np.all(np.isfinite(wd.normal_world)) and abs(wd.normal_world[2]) > 0.7):
             return None  # no estimate, or the surface ahead is horizontal (roof, ground): not a wall
-        if wall_normal_yaw_rad is not None and np.all(np.isfinite(wd.normal_world)):
+        if wall_segment is not None and np.all(np.isfinite(wd.normal_world)):
             n = wd.normal_world[:2]
-            look = np.array([np.cos(wall_normal_yaw_rad), np.sin(wall_normal_yaw_rad)])
+            yaw = np.radians(FACADE_YAW_DEG[wall_segment])
+            look = np.array([np.cos(yaw), np.sin(yaw)])
             if float(-n @ look) < np.cos(self.wall_normal_tol_rad) * float(np.linalg.norm(n)):
                 return None  # another facade seen aslant (past a corner), not the wall being scanned
         # the nearest surface holding a fair share of the view: a balcony ahead shortens it (back off)
         return wd.distance_m
+
+    def _axis_meets_wall(self, T_world_cam: Pose, wall_segment: str) -> bool:
+        """Whether the camera's optical axis meets the rough bounds' rectangle of wall ``wall_segment``."""
+        b: Box3 = self.rough_bounds
+        axis = {"front": (1, b.min[1], 0), "back": (1, b.max[1], 0), "left": (0, b.min[0], 1),
+                "right": (0, b.max[0], 1)}
+        k, plane, other = axis[wall_segment]
+        c, v = T_world_cam.t, T_world_cam.R[:, 2]
+        if abs(v[k]) < 1e-6 or (plane - c[k]) / v[k] <= 0.0:
+            return False
+        hit = c + (plane - c[k]) / v[k] * v
+        return bool(b.min[other] - 1e-6 <= hit[other] <= b.max[other] + 1e-6)
 
     def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
         """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""
