@@ -30,6 +30,7 @@ from swarmscan.drones.interface import Drone
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 from swarmscan.perception.wall_distance import WallDistanceConfig, estimate_wall_distance
+from swarmscan.planning.mission import FACADE_YAW_DEG
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +115,8 @@ class DronePilot:
         self.capture = np.array([bool(w.capture) for w in wps])
         cfg = runner.config
         self.follower = WaypointFollower(self.positions, self.yaw, self.pitch, self.segments, self.capture,
-                                         FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}))
+                                         FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}),
+                                         yaw_offset_rad=np.radians(runner.yaw_offset_deg))
         self.log = DroneLog(plan.id, captures_planned=int(self.capture.sum()),
                             planned_length_m=path_length_m(self.positions))
         self.battery_frac: float | None = None
@@ -187,10 +189,11 @@ class DronePilot:
             if abs(np.cos(_pitch)) < 0.2 else yaw  # nadir view: heading is ill-defined, use the plan's
         safety = self.runner.safety
         safety.update_position(self.drone_id, p)
-        if cfg.keep_distance and self.follower.segment in ("front", "back"):
-            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m)
+        if cfg.keep_distance and self.follower.keeps_distance():
+            d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m,
+                                          wall_segment=self.follower.segment)
             if d is not None:
-                self.follower.observe_wall_distance(d, self.runner.distance_m, p)
+                self.follower.observe_wall_distance(d, self.runner.distance_m, p, yaw_est_rad=yaw)
                 log.debug("%s t=%.1f wall %.2f m ahead, distance offset %.2f m", self.drone_id, frame.t_s, d,
                              self.follower.distance_offset_m)
         if cfg.detect_edges:
@@ -286,9 +289,12 @@ class DronePilot:
     def _trim(self, x_min: float | None = None, x_max: float | None = None, roof_z: float | None = None) -> None:
         f = self.follower
         before = path_length_m(f.positions[f.index:])
+        wall_view = np.array([f.keeps_distance(i) for i in range(len(f.positions))], bool)
         tp = trim_path(f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture, start=f.index,
                        x_min=x_min, x_max=x_max, roof_z=roof_z, row_step_m=self.runner.row_step_m,
-                       distance_m=self.runner.distance_m)
+                       distance_m=self.runner.distance_m, wall_view=wall_view,
+                       rough_x_min=float(self.runner.rough_bounds.min[0]),
+                       rough_x_max=float(self.runner.rough_bounds.max[0]))
         kept_before = f.index  # waypoints before the current index are untouched by trim_path
         f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture = (tp.positions, tp.yaw_rad, tp.pitch_rad,
                                                                       tp.segments, tp.capture)
@@ -317,17 +323,22 @@ class MissionRunner:
         self.speed_mps = float(_param(params, "speed_mps", 1.0))
         self.distance_m = float(_param(params, "D_m", 5.0))
         self.row_step_m = float(_param(params, "H_m", 1.0))
+        self.yaw_offset_deg = float(_param(params, "A_deg", 0.0))
+        """The plan's camera yaw A to the facade normal, degrees (which waypoints look straight at a wall)."""
         self.rough_bounds: Box3 = mission.building
         self.ground_z_m = float(mission.building.min[2])
         self.roof_clearance_m = 0.15
         """Points less than this below the roof line are not taken as the wall (parapet, roof edge), metres."""
         self.rough_roof_z_m = float(mission.building.max[2])
         """The planner's (rough) roof height, metres."""
+        self.wall_normal_tol_rad = np.radians(35.0)
+        """A wall-distance reading counts for a facade only if the fitted surface faces the camera's side this
+        closely (the plan's facades are axis-aligned; an uneven wall's fitted plane stays within it)."""
         reach_m = self.distance_m + self.config.follower.max_distance_correction_m + 1.0
         self.wall_config = WallDistanceConfig(max_depth_m=reach_m)
         """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
         corner the view holds only background, which must not read as a far wall."""
-        volumes = {p.id: _flight_volume(p.subarea, mission.building, self.distance_m) for p in mission.drones}
+        volumes = {p.id: _flight_volume(p, mission.building, self.distance_m) for p in mission.drones}
         self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
@@ -340,13 +351,19 @@ class MissionRunner:
         self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
 
     def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None,
-                      roof_z_m: float | None = None) -> float | None:
+                      roof_z_m: float | None = None, wall_segment: str | None = None) -> float | None:
         """Distance to the wall ahead: from the landmarks tracked in this frame, else from the online map.
 
         Only points between the ground and the roof line (``roof_z_m``: detected, else the rough bound) can
         be the wall: on the top rows the camera sees mostly the roof behind the wall's edge, which would
-        otherwise read as a far wall and pull the drone in.
+        otherwise read as a far wall and pull the drone in. With ``wall_segment`` (the wall being scanned:
+        front, back, left, right) the reading counts only if the optical axis meets that wall's rectangle in
+        the rough bounds, and a surface whose fitted normal is more than ``wall_normal_tol_rad`` off the wall's
+        is not that wall: past the building's corner (a side facade's corner views, a row's end) the camera sees
+        the neighbouring facade aslant, or its balconies end-on, farther away, and would pull the drone in.
         """
+        if wall_segment is not None and not self._axis_meets_wall(T_world_cam, wall_segment):
+            return None
         pts = getattr(estimate, "visible_points_world", None)
         if (pts is None or len(pts) < 10) and self.online_map is not None:
             c = T_world_cam.t
@@ -361,8 +378,26 @@ class MissionRunner:
         wd = estimate_wall_distance(pts, T_world_cam, intrinsics, self.wall_config)
         if not wd.ok or (np.all(np.isfinite(wd.normal_world)) and abs(wd.normal_world[2]) > 0.7):
             return None  # no estimate, or the surface ahead is horizontal (roof, ground): not a wall
+        if wall_segment is not None and np.all(np.isfinite(wd.normal_world)):
+            n = wd.normal_world[:2]
+            yaw = np.radians(FACADE_YAW_DEG[wall_segment])
+            look = np.array([np.cos(yaw), np.sin(yaw)])
+            if float(-n @ look) < np.cos(self.wall_normal_tol_rad) * float(np.linalg.norm(n)):
+                return None  # another facade seen aslant (past a corner), not the wall being scanned
         # the nearest surface holding a fair share of the view: a balcony ahead shortens it (back off)
         return wd.distance_m
+
+    def _axis_meets_wall(self, T_world_cam: Pose, wall_segment: str) -> bool:
+        """Whether the camera's optical axis meets the rough bounds' rectangle of wall ``wall_segment``."""
+        b: Box3 = self.rough_bounds
+        axis = {"front": (1, b.min[1], 0), "back": (1, b.max[1], 0), "left": (0, b.min[0], 1),
+                "right": (0, b.max[0], 1)}
+        k, plane, other = axis[wall_segment]
+        c, v = T_world_cam.t, T_world_cam.R[:, 2]
+        if abs(v[k]) < 1e-6 or (plane - c[k]) / v[k] <= 0.0:
+            return False
+        hit = c + (plane - c[k]) / v[k] * v
+        return bool(b.min[other] - 1e-6 <= hit[other] <= b.max[other] + 1e-6)
 
     def detect_edges(self, estimate, T_world_cam: Pose, intrinsics: CameraIntrinsics, heading_world: np.ndarray):
         """(corner x or None, roof z or None) from one keyframe's tracks, looking in the direction of flight."""
@@ -424,8 +459,12 @@ def _param(params, name: str, default):
     return getattr(params, name, default)
 
 
-def _flight_volume(subarea: Box3, building: Box3, distance_m: float) -> Box3:
-    """Where a drone may be: its sub-area's x-range, around the building at up to ~2 D, up to the roof + 2 D."""
+def _flight_volume(plan, building: Box3, distance_m: float) -> Box3:
+    """Where a drone may be: its sub-area's x-range (grown outwards like its planned airspace where it scans a
+    side facade), around the building at up to ~2 D, up to the roof + 2 D."""
     reach = 2.0 * distance_m + 2.0
-    return Box3(np.array([subarea.min[0] - 0.5, building.min[1] - reach, 0.0]),
-                np.array([subarea.max[0] + 0.5, building.max[1] + reach, building.max[2] + reach]))
+    sub: Box3 = plan.subarea
+    air: Box3 = getattr(plan, "airspace", sub)
+    x_lo, x_hi = min(float(sub.min[0]), float(air.min[0])), max(float(sub.max[0]), float(air.max[0]))
+    return Box3(np.array([x_lo - 0.5, building.min[1] - reach, 0.0]),
+                np.array([x_hi + 0.5, building.max[1] + reach, building.max[2] + reach]))
