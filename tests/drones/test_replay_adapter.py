@@ -130,6 +130,15 @@ def test_drones_share_one_clock_and_land_ends_the_stream(tmp_path):
     due = [[tm.due_wall_s for tm in d.stats.timings] for d in drones.values()]
     assert due[0] == pytest.approx(due[1])
 
+    staggered = open_replay(root, ReplayConfig(speed_factor=10.0, stagger=True))
+    asyncio.run(_gather(staggered))
+    due = [np.array([tm.due_wall_s for tm in d.stats.timings]) for d in staggered.values()]
+    assert due[1] - due[0] == pytest.approx(np.full(4, 0.1 / 2 / 10.0))  # half a period apart, at 10x
+
+
+async def _gather(drones):
+    return await asyncio.gather(*(_play(d) for d in drones.values()))
+
 
 def test_misuse_raises_drone_error(tmp_path):
     drone = open_replay(_synthetic(tmp_path / "rec", n_frames=2))["d0"]

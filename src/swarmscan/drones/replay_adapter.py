@@ -73,6 +73,10 @@ class ReplayConfig:
     """Decode every frame into memory when the drones are opened, before the clock starts, so that decoding
     does not compete with the center for the CPU (about 0.9 MB per 640x480 frame); otherwise chunks are
     decoded on demand in a worker thread."""
+    stagger: bool = False
+    """Spread the drones' streams evenly over one frame period (drone k of n delayed by k/n of it). The
+    lock-step simulator's cameras are synchronised, so without it every drone's frame arrives at the same
+    instant — the worst case for latency; real drones' cameras are not synchronised."""
 
     def __post_init__(self) -> None:
         if not (self.speed_factor > 0 and np.isfinite(self.speed_factor)):
@@ -452,13 +456,15 @@ class ReplayDrone(Drone):
     """
 
     def __init__(self, recording: Recording, drone_id: str, clock: ReplayClock, config: ReplayConfig | None = None,
-                 images: list[np.ndarray] | None = None):
+                 images: list[np.ndarray] | None = None, offset_s: float = 0.0):
+        """``offset_s``: delay of this drone's streams (frames and telemetry) in recorded seconds."""
         self.recording = recording
         self.drone_id = drone_id
         self.config = config or ReplayConfig()
         self.capabilities = DroneCapabilities(gimbal_pitch=True, position_setpoints=False,
                                               max_speed_mps=float(recording.manifest.get("max_speed_mps", 8.0)))
         self._clock = clock
+        self._offset_s = float(offset_s)
         self._frames = recording.frames(drone_id)
         self._telemetry = recording.telemetry(drone_id)
         self._intrinsics = recording.intrinsics(drone_id)
@@ -524,7 +530,7 @@ class ReplayDrone(Drone):
                     self.stats.frames_skipped += newest - i
                     i = newest
             meta = self._frames[i]
-            delay = self._clock.due_wall(meta.t_s) - time.perf_counter()
+            delay = self._clock.due_wall(meta.t_s + self._offset_s) - time.perf_counter()
             if delay > 0:
                 await asyncio.sleep(delay)
             image = await self._image(meta)
@@ -537,12 +543,13 @@ class ReplayDrone(Drone):
         backlog = max(0, self._newest_due() - i)
         self.stats.frames_delivered += 1
         self.stats.max_backlog = max(self.stats.max_backlog, backlog)
-        self.stats.timings.append(FrameTiming(meta.seq, meta.t_s, self._clock.due_wall(meta.t_s), now, backlog))
+        due = self._clock.due_wall(meta.t_s + self._offset_s)
+        self.stats.timings.append(FrameTiming(meta.seq, meta.t_s, due, now, backlog))
         return CameraFrame(self.drone_id, meta.seq, meta.t_s, image, self._intrinsics, meta.gimbal_pitch_rad)
 
     def _newest_due(self) -> int:
         """Index of the newest frame due now (-1 if none)."""
-        t_now = self._clock.now_t_s()
+        t_now = self._clock.now_t_s() - self._offset_s
         lo, hi = self._next, len(self._frames)  # frames are in time order: bisect from the next one
         while lo < hi:
             mid = (lo + hi) // 2
@@ -562,7 +569,7 @@ class ReplayDrone(Drone):
     def drain_telemetry(self) -> list[Telemetry]:
         if not self._clock.started or self._closed:
             return []
-        t_now = self._clock.now_t_s()
+        t_now = self._clock.now_t_s() - self._offset_s
         start = self._tel_next
         n = len(self._telemetry)
         while self._tel_next < n and self._telemetry[self._tel_next].t_s <= t_now:
@@ -601,10 +608,12 @@ def open_replay(root: str | Path, config: ReplayConfig | None = None,
         rec.frames(d)  # ConfigError for an unknown id
     firsts = [rec.frames(d)[0].t_s for d in ids if rec.frames(d)]
     clock = ReplayClock(min(firsts) if firsts else 0.0, cfg.speed_factor)
+    period_s = 1.0 / rec.frame_rate_hz if rec.frame_rate_hz > 0 else 0.0
     drones = {}
-    for d in ids:
+    for k, d in enumerate(ids):
         images = None
         if cfg.preload:
             images = [rec.load_chunk(d, c) for c in range(rec.n_chunks(d))]
-        drones[d] = ReplayDrone(rec, d, clock, cfg, images)
+        offset = period_s * k / len(ids) if cfg.stagger else 0.0
+        drones[d] = ReplayDrone(rec, d, clock, cfg, images, offset)
     return drones
