@@ -55,12 +55,16 @@ class TimedLocalizer:
     def __init__(self, inner):
         self.inner = inner
         self.done_wall_s: dict[int, float] = {}
+        self.cpu_s: dict[int, float] = {}
         self._lock = threading.Lock()
 
     def update(self, frame, telemetry):
+        c0 = time.thread_time()
         est = self.inner.update(frame, telemetry)
+        done = time.perf_counter()
         with self._lock:
-            self.done_wall_s[int(frame.seq)] = time.perf_counter()
+            self.done_wall_s[int(frame.seq)] = done
+            self.cpu_s[int(frame.seq)] = time.thread_time() - c0
         return est
 
     def __getattr__(self, name):
@@ -114,7 +118,8 @@ def replay(folder: Path, n_drones: int, speed: float, policy: str, stagger: bool
         done = localizers[d].done_wall_s
         lat = np.array([done[tm.seq] - tm.due_wall_s for tm in st.timings if tm.seq in done])
         t_rel = np.array([tm.due_wall_s - wall0 for tm in st.timings if tm.seq in done])
-        trace[d] = np.stack([t_rel, lat], axis=1)
+        cpu_f = np.array([localizers[d].cpu_s[tm.seq] for tm in st.timings if tm.seq in done])
+        trace[d] = np.stack([t_rel, lat, cpu_f], axis=1)
         backlog = np.array([tm.backlog for tm in st.timings]) if st.timings else np.zeros(1)
         q = len(backlog) // 4 or 1
         all_lat.append(lat)
@@ -127,6 +132,10 @@ def replay(folder: Path, n_drones: int, speed: float, policy: str, stagger: bool
     lat = np.concatenate(all_lat)
     t_all = np.concatenate([trace[d][:, 0] for d in ids])
     steady = lat[t_all >= warmup_s]
+    cpu_all = np.concatenate([trace[d][:, 2] for d in ids])
+    t_end = float(t_all.max())
+    cpu_first = 1e3 * float(np.mean(cpu_all[t_all < 10.0]))
+    cpu_last = 1e3 * float(np.mean(cpu_all[t_all >= t_end - 10.0]))
     late = t_all[lat >= period]
     settled_s = float(late.max()) if len(late) else 0.0
     frames = sum(v["processed"] for v in per.values())
@@ -148,7 +157,8 @@ def replay(folder: Path, n_drones: int, speed: float, policy: str, stagger: bool
             "growing": growing, "steady_p50_ms": 1e3 * np.percentile(steady, 50) if len(steady) else np.nan,
             "steady_p95_ms": 1e3 * np.percentile(steady, 95) if len(steady) else np.nan,
             "steady_max_ms": 1e3 * steady.max() if len(steady) else np.nan, "warmup_s": warmup_s,
-            "last_late_s": settled_s, "trace": trace, "load": (load0, load1), "preload_s": t_load, "stagger": stagger}
+            "last_late_s": settled_s, "cpu_first_ms": cpu_first, "cpu_last_ms": cpu_last, "trace": trace,
+            "load": (load0, load1), "preload_s": t_load, "stagger": stagger}
 
 
 def print_run(r: dict) -> None:
@@ -167,6 +177,8 @@ def print_run(r: dict) -> None:
     print(f"after the first {r['warmup_s']:.0f} s: latency p50 {r['steady_p50_ms']:.1f} ms, p95 "
           f"{r['steady_p95_ms']:.1f} ms, max {r['steady_max_ms']:.1f} ms; last frame later than a period came due "
           f"at {r['last_late_s']:.1f} s")
+    print(f"localizer CPU per frame: {r['cpu_first_ms']:.1f} ms in the first 10 s, {r['cpu_last_ms']:.1f} ms in "
+          f"the last 10 s")
     print(f"wall {r['wall_s']:.1f} s for {r['recorded_s']:.1f} s recorded: real-time factor {r['rtf']:.3f}; "
           f"center CPU {r['cpu_s']:.1f} s = {r['cpu_per_wall']:.2f} cores")
     print(f"VO frames per CPU-second (localizer threads): {r['vo_fps_per_core']:.1f}; whole center: "
@@ -194,7 +206,8 @@ def main() -> None:
                          "frame period, like unsynchronised real drones), or both")
     ap.add_argument("--warmup", type=float, default=10.0,
                     help="also report latency without the frames that came due in the first this many seconds")
-    ap.add_argument("--trace", type=Path, help="write per-frame (arrival s, latency s) of every run to this .npz")
+    ap.add_argument("--trace", type=Path,
+                    help="write per-frame (arrival s, latency s, localizer CPU s) of every run to this .npz")
     ap.add_argument("--record-only", action="store_true")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
