@@ -128,6 +128,9 @@ def replay(folder: Path, n_drones: int, speed: float, policy: str, stagger: bool
                   "p50_ms": 1e3 * np.percentile(lat, 50), "p95_ms": 1e3 * np.percentile(lat, 95),
                   "max_ms": 1e3 * lat.max(), "max_backlog": int(backlog.max()),
                   "backlog_first_q": float(backlog[:q].mean()), "backlog_last_q": float(backlog[-q:].mean()),
+                  # once the center lags past the recording's end every frame is due and the backlog only
+                  # shrinks: the lag (latency) is what shows a center falling behind
+                  "lag_first_q_ms": 1e3 * float(np.median(lat[:q])), "lag_last_q_ms": 1e3 * float(np.median(lat[-q:])),
                   "vo_cpu_s": result.drones[d].vo_time_s}
     lat = np.concatenate(all_lat)
     t_all = np.concatenate([trace[d][:, 0] for d in ids])
@@ -142,7 +145,7 @@ def replay(folder: Path, n_drones: int, speed: float, policy: str, stagger: bool
     vo_cpu = sum(v["vo_cpu_s"] for v in per.values())
     recorded_s = max(rec.frames(d)[-1].t_s for d in ids) - min(rec.frames(d)[0].t_s for d in ids)
     p95 = 1e3 * np.percentile(lat, 95)
-    growing = any(v["backlog_last_q"] > v["backlog_first_q"] + 1.0 for v in per.values())
+    growing = any(v["lag_last_q_ms"] > v["lag_first_q_ms"] + 1e3 * period for v in per.values())
     rtf = recorded_s / wall
     # throughput: the center drains what arrives (no backlog building up, nothing skipped or left over, the
     # replay not stretched); latency: on top of that, 95 % of the poses ready within one frame period
@@ -171,7 +174,8 @@ def print_run(r: dict) -> None:
     for d, v in r["per"].items():
         print(f"{d:>6} {v['recorded']:>8} {v['received']:>8} {v['processed']:>9} {v['skipped']:>7} "
               f"{v['left_due']:>4} {v['p50_ms']:>7.1f} {v['p95_ms']:>7.1f} {v['max_ms']:>7.1f} "
-              f"{v['max_backlog']:>11} {v['backlog_first_q']:>7.2f}/{v['backlog_last_q']:<8.2f}")
+              f"{v['max_backlog']:>11} {v['backlog_first_q']:>7.2f}/{v['backlog_last_q']:<8.2f} "
+              f"{v['lag_first_q_ms']:>11.0f}/{v['lag_last_q_ms']:<11.0f}")
     print(f"all frames: latency p50 {r['p50_ms']:.1f} ms, p95 {r['p95_ms']:.1f} ms, max {r['max_ms']:.1f} ms; "
           f"{r['fps_total']:.1f} frames/s processed")
     print(f"after the first {r['warmup_s']:.0f} s: latency p50 {r['steady_p50_ms']:.1f} ms, p95 "
@@ -186,8 +190,8 @@ def print_run(r: dict) -> None:
     print(f"  of which localizer threads {r['cpu_s'] - r['other_cpu_s']:.1f} s, the rest (event loop: control, "
           f"wall distance, edges, map, store; GIL-bound) {r['other_cpu_s']:.1f} s = "
           f"{r['other_cpu_s'] / r['wall_s']:.2f} cores")
-    print(f"kept up (throughput: no growing backlog, nothing skipped or left due, RTF >= 0.97): "
-          f"{'YES' if r['kept_up'] else 'NO'}{'  [backlog grows]' if r['growing'] else ''}; "
+    print(f"kept up (throughput: no growing lag, nothing skipped or left due, RTF >= 0.97): "
+          f"{'YES' if r['kept_up'] else 'NO'}{'  [lag grows]' if r['growing'] else ''}; "
           f"p95 latency within one frame period: {'YES' if r['latency_ok'] else 'NO'}")
 
 
