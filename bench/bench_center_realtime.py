@@ -17,6 +17,12 @@ cut to their plans. Recordings are kept in ``--recordings`` and reused.
     PYTHONPATH=src .venv/bin/python bench/bench_center_realtime.py                  # 3, 6, 10 drones, 60 s
     PYTHONPATH=src .venv/bin/python bench/bench_center_realtime.py --drones 3 --seconds 20
     ... --speed 2            # replay twice as fast as real time (20 frames/s per drone)
+
+Measured 2026-12-15 on the shared 2-core machine, load average 6-11 from other jobs (so the center got at
+most ~1.1 cores): 3 drones kept up (RTF 0.998-0.999, p95 latency 98 ms synchronised / 24 ms staggered,
+0.6 cores); 6 and 10 drones did not (RTF 0.84-0.87 and 0.55-0.58, the center holding ~1.1 cores). The
+whole center costs 49-56 frames per CPU-second (localizer 54-77; the event-loop part ~0.1 cores at any N),
+i.e. ~0.19 cores per drone at 10 frames/s: about 10 drones would need both cores entirely, 6 about 1.2.
 """
 
 from __future__ import annotations
