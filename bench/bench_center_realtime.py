@@ -42,10 +42,11 @@ import numpy as np
 from swarmscan.center.events import EventLog
 from swarmscan.center.runner import MissionRunner
 from swarmscan.center.store import FrameStore
-from swarmscan.drones.replay_adapter import Recording, ReplayConfig, open_replay, record
+from swarmscan.drones.replay_adapter import Recording, ReplayConfig, open_replay
 from swarmscan.geometry import Pose
 from swarmscan.perception.localizer import DroneLocalizer
 from swarmscan.perception.online_map import OnlineMap, OnlineMapConfig
+from swarmscan.pipeline.record import record
 from swarmscan.pipeline.simulate import start_pose_of
 from swarmscan.sim.scenario import Scenario
 

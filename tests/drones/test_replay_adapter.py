@@ -13,12 +13,12 @@ from swarmscan.drones.replay_adapter import (
     RecordingConfig,
     ReplayConfig,
     ReplayDrone,
-    _StreamWriter,
+    StreamWriter,
     open_replay,
-    record,
 )
 from swarmscan.errors import ConfigError, DroneError, InputDataError, SwarmScanError
 from swarmscan.geometry.camera import CameraIntrinsics
+from swarmscan.pipeline.record import record
 from swarmscan.run_folder import atomic_write_json
 from swarmscan.sim.scenario import Scenario, load_scenario
 
@@ -29,7 +29,7 @@ def _synthetic(root, n_frames=12, rate_hz=10.0, t0=5.0, chunk=5, drones=("d0",))
     """A recording written by the real writer from made-up frames: image value = seq, telemetry at 4x rate."""
     entries = {}
     for d in drones:
-        w = _StreamWriter(root / d, d, RecordingConfig(chunk_frames=chunk))
+        w = StreamWriter(root / d, d, RecordingConfig(chunk_frames=chunk))
         for k in range(n_frames):
             t = t0 + k / rate_hz
             w.add_telemetry([Telemetry(d, t - 0.25 / rate_hz * j, np.array([0.0, 0.0, 0.1 * k]), 2.0,

@@ -115,3 +115,13 @@ def test_partners_cover_both_sides_of_the_reference():
     # without covisibility: the two geometrically best (both on the left)
     blind = [View(v.name, v.path, v.K, v.T_world_cam, v.depth_range_m) for v in views]
     assert (0, 2) in set(select_stereo_pairs(blind, cfg))
+
+
+def test_a_pair_too_narrow_for_its_search_is_skipped_not_fatal(texture):
+    # A baseline far longer than the depth: the wall sits beyond the image's width in disparity. OpenCV's SGBM
+    # would ask for a negative (astronomical) allocation; the pair must be refused with a clear, skippable error.
+    from swarmscan.recon.dense import UnusablePairError
+
+    (vi, a), (vj, b) = wall_view(0.0, texture, (0.5, 4.0, 4.2)), wall_view(3.5, texture, (0.5, 4.0, 4.2))
+    with pytest.raises(UnusablePairError, match="too small for a disparity search"):
+        stereo_pair_disparity(vi, vj, DenseConfig(), a, b)

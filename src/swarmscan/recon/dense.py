@@ -209,6 +209,10 @@ class PairDisparity:
         return z, z_map
 
 
+class UnusablePairError(ReconstructionError):
+    """A stereo pair whose rectified geometry leaves nothing to match (skipped, not fatal)."""
+
+
 def stereo_pair_disparity(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, rgb_j: np.ndarray,
                           stride: int = 2) -> tuple[PairDisparity, np.ndarray]:
     """SGBM disparity of one pair rectified from the SfM poses (i left), and the rectified left colours on the
@@ -262,6 +266,12 @@ def stereo_pair_disparity(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarra
     # end, where the scanned surface is, and give up the far background rather than the facade.
     d_min = max(d_min, d_max - n_disp)
     bs = cfg.block_size
+    # SGBM sizes its buffers from the width left after the disparity search; a pair whose rectified image is
+    # narrower than its search (a near-degenerate geometry, far outliers in the sparse depths) makes OpenCV
+    # ask for a negative, i.e. astronomically large, allocation: such a pair gives nothing, skip it.
+    if W - (abs(d_min) + n_disp) < max(32, W // 8) or H < 4 * bs:
+        raise UnusablePairError(f"pair {vi.name} / {vj.name}: rectified {W}x{H} px too small for a disparity "
+                                f"search of {n_disp} from {d_min}")
     # 3-way SGBM: on demo2 faster than the 5-direction mode and 2 points more complete at 5 cm (8-direction HH:
     # as complete as 5-direction, twice the time).
     sgbm = cv2.StereoSGBM_create(minDisparity=d_min, numDisparities=n_disp, blockSize=bs, P1=8 * 3 * bs * bs,
@@ -552,8 +562,16 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
     pair_nrm: list[np.ndarray] = []
     group_of: list[int] = []
     gid = {id(g): k for k, g in enumerate(view_groups)}
+    n_skipped = 0
     for n_done, (g, i, j) in enumerate(jobs):
-        pd, colors = stereo_pair_disparity(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
+        try:
+            pd, colors = stereo_pair_disparity(g[i], g[j], cfg, rgb(g, i), rgb(g, j))
+        except UnusablePairError as exc:
+            n_skipped += 1
+            log.debug("dense: %s", exc)
+            if progress is not None:
+                progress(n_done + 1, len(jobs))
+            continue
         p, c, nrm = pair_points(pd, colors, with_normals=True)
         pair_maps.append(pd)
         pair_pts.append(p.astype(np.float32))
@@ -588,8 +606,12 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
     if len(missing):
         normals[missing] = estimate_normals(pts, vdir, only=missing)[missing]
     write_points_ply(out_ply, pts, cols, normals)
+    if n_skipped:
+        log.info("dense: %d of %d stereo pairs skipped (rectified too narrow for their disparity search)", n_skipped,
+                 len(jobs))
     log.info("dense: %d stereo pairs in %d model(s), %d raw points, %d confirmed by >= %d pairs -> %d fused points "
              "(voxel %.3f m); stereo %.1f s, consistency %.1f s, normals %.1f s", len(jobs), len(view_groups), raw,
              kept, cfg.min_views, len(pts), voxel, t1 - t0, t2 - t1, time.perf_counter() - t2)
-    return {"stereo_pairs": len(jobs), "raw_points": raw, "consistent_points": kept, "fused_points": int(len(pts)),
+    return {"stereo_pairs": len(jobs), "skipped_pairs": n_skipped, "raw_points": raw, "consistent_points": kept,
+            "fused_points": int(len(pts)),
             "model_points": model_points, "voxel_m": voxel}
