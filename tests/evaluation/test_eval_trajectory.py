@@ -83,19 +83,23 @@ def test_run_folder_per_drone(tmp_path):
 
 
 def test_segment_errors_join_the_center_store_with_the_truth(tmp_path):
-    import sqlite3
-
+    from swarmscan.center.store import FrameStore
     from swarmscan.evaluation.trajectory import run_segment_errors
+    from swarmscan.geometry import CameraIntrinsics
+    from swarmscan.sim.truth_store import TruthStore
 
-    with sqlite3.connect(tmp_path / "frames.sqlite") as a:
-        a.execute("CREATE TABLE frames (drone_id TEXT, seq INTEGER, segment TEXT, tx REAL, ty REAL, tz REAL)")
-        a.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?)",
-                      [("d0", 0, "front", 0.1, 0, 0), ("d0", 1, "roof", 0, 0.3, 0), ("d0", 2, "roof", 0, 0.5, 0),
-                       ("d0", 3, "back", None, None, None), ("d1", 0, "front", 0, 0, 0)])
-    with sqlite3.connect(tmp_path / "truth.sqlite") as b:
-        b.execute("CREATE TABLE frame_truth (drone_id TEXT, seq INTEGER, tx REAL, ty REAL, tz REAL)")
-        b.executemany("INSERT INTO frame_truth VALUES (?, ?, ?, ?, ?)",
-                      [("d0", k, 0, 0, 0) for k in range(4)] + [("d1", 0, 0, 0, 0.2)])
+    K = CameraIntrinsics.from_fov(8, 6, np.radians(90))
+    img = np.zeros((6, 8, 3), np.uint8)
+    rf = RunFolder(tmp_path)
+    with FrameStore(rf.frames_db) as store:
+        for drone, seq, seg, p in [("d0", 0, "front", (0.1, 0, 0)), ("d0", 1, "roof", (0, 0.3, 0)),
+                                   ("d0", 2, "roof", (0, 0.5, 0)), ("d0", 3, "back", (0, 0, 0)),
+                                   ("d1", 0, "front", (0, 0, 0))]:
+            store.add(drone, seq, float(seq), img, Pose(np.eye(3), np.array(p, float)), K, segment=seg)
+    ts = TruthStore(rf.truth_db)
+    for drone, seq, p in [("d0", 0, (0, 0, 0)), ("d0", 1, (0, 0, 0)), ("d0", 2, (0, 0, 0)), ("d1", 0, (0, 0, 0.2))]:
+        ts.add(drone, seq, float(seq), Pose(np.eye(3), np.array(p, float)))  # d0's back frame has no truth
+    ts.close()
     res = run_segment_errors(tmp_path)
     assert sorted(res) == ["d0", "d1"] and sorted(res["d0"]) == ["front", "roof"]
     assert res["d0"]["roof"]["mae_m"] == pytest.approx(0.4) and res["d0"]["roof"]["max_m"] == pytest.approx(0.5)

@@ -109,3 +109,20 @@ def test_wall_fixes_remove_a_placement_yaw_error(snake_sequence):
     assert np.abs(yaw_err[late]).mean() < 1.0
     assert np.abs(yaw_err_off[late]).mean() > 2.0  # the map alone keeps the heading it was told
     assert err.mean() < 0.8 * err_off.mean()
+
+
+def test_wall_rejections_are_counted_apart_from_pnp_observations():
+    # In flight every frame brings a loose PnP observation between two wall fixes: they must not reset the count
+    # by which the filter admits that every wall disagrees with it.
+    cfg = HeadingConfig()
+    f = YawBiasFilter(0.0, cfg)
+    for _ in range(100):
+        f.predict(0.2)
+        f.update(0.0, math.radians(0.3), source="wall")
+    jump = math.radians(8.0)
+    taken = []
+    for _ in range(cfg.reset_after_rejects):
+        assert f.update(f.bias_rad, math.radians(cfg.pnp_yaw_std_deg), source="pnp") is not None
+        taken.append(f.update(jump, math.radians(cfg.wall_fix_std_deg), source="wall"))
+    assert taken[:-1] == [None] * (cfg.reset_after_rejects - 1) and taken[-1] is not None
+    assert abs(f.bias_rad - jump) < math.radians(1.5)

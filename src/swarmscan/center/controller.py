@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmscan.geometry import wrap_angle
 from swarmscan.planning.mission import FACADE_YAW_DEG
 
 _FACING_TOL_RAD = np.radians(5.0)
@@ -57,10 +58,6 @@ class Command:
     gimbal_pitch_rad: float
     waypoint_index: int
     done: bool
-
-
-def wrap_angle(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def world_to_flu(v_world: np.ndarray, yaw_rad: float) -> np.ndarray:

@@ -196,26 +196,28 @@ def run_trajectory_errors(run_root: Path, align: str = "none") -> dict[str, dict
 def run_segment_errors(run_root: Path) -> dict[str, dict[str, dict]]:
     """Per drone and flight segment (front, roof, back, ...): position error statistics of the stored frames.
 
-    Joins the center's store (estimated pose and segment of every received frame) with the simulator's truth
-    store by (drone, sequence). Empty when the run folder has no truth (a real flight).
+    Joins the center's frame store (estimated pose and segment of every stored frame) with the simulator's
+    truth store by (drone, sequence). Empty when the run folder has no truth (a real flight).
     """
-    import sqlite3
-
+    from swarmscan.center.store import FrameStore
     from swarmscan.run_folder import RunFolder
+    from swarmscan.sim.truth_store import TruthStore
 
     rf = RunFolder(Path(run_root))
-    frames, truth = rf.root / "frames.sqlite", rf.root / "truth.sqlite"
-    if not frames.exists() or not truth.exists():
+    if not rf.frames_db.exists() or not rf.truth_db.exists():
         return {}
-    with sqlite3.connect(f"file:{frames}?mode=ro", uri=True) as a, \
-            sqlite3.connect(f"file:{truth}?mode=ro", uri=True) as b:
-        est = {(d, s): (seg, (x, y, z)) for d, s, seg, x, y, z in
-               a.execute("SELECT drone_id, seq, segment, tx, ty, tz FROM frames WHERE tx IS NOT NULL")}
-        gt = {(d, s): (x, y, z) for d, s, x, y, z in b.execute("SELECT drone_id, seq, tx, ty, tz FROM frame_truth")}
+    with FrameStore(rf.frames_db, readonly=True) as store:
+        frames = list(store.frames())
+    ts = TruthStore(rf.truth_db, readonly=True)
+    try:
+        truth = ts.frame_poses()
+    finally:
+        ts.close()
     errs: dict[str, dict[str, list[float]]] = {}
-    for key, (seg, p) in est.items():
-        if key in gt:
-            e = float(np.linalg.norm(np.subtract(p, gt[key])))
-            errs.setdefault(key[0], {}).setdefault(seg or "?", []).append(e)
+    for f in frames:
+        true = truth.get((f.drone_id, f.seq))
+        if true is not None:
+            errs.setdefault(f.drone_id, {}).setdefault(f.segment or "?", []).append(
+                float(np.linalg.norm(f.T_world_cam.t - true.t)))
     return {d: {seg: position_error_stats(np.array(v)) for seg, v in sorted(by_seg.items())}
             for d, by_seg in sorted(errs.items())}

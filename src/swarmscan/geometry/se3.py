@@ -20,6 +20,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
+def Rz(yaw_rad: float) -> np.ndarray:
+    """(3, 3) rotation by ``yaw_rad`` about the world's vertical axis."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi), radians."""
+    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
 def R_world_cam_from_yaw_pitch(yaw_rad: float, pitch_rad: float, roll_rad: float = 0.0) -> np.ndarray:
     """Rotation (3, 3) whose columns are the camera's x (right), y (down), z (forward) axes in world."""
     cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)

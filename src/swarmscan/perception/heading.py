@@ -20,11 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmscan.errors import ConfigError
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return float((a + math.pi) % (2 * math.pi) - math.pi)
+from swarmscan.geometry import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -89,8 +85,7 @@ class YawBiasFilter:
         self.P = np.diag([math.radians(config.initial_yaw_std_deg) ** 2,
                           math.radians(config.initial_rate_std_dps) ** 2])
         self.n_wall_fixes = 0
-        self.n_rejected = 0
-        self._rejects_in_row = 0
+        self._rejects_in_row: dict[str, int] = {}  # per kind of observation
 
     @property
     def bias_rad(self) -> float:
@@ -99,10 +94,6 @@ class YawBiasFilter:
     @property
     def rate_radps(self) -> float:
         return float(self.x[1])
-
-    @property
-    def bias_std_rad(self) -> float:
-        return float(math.sqrt(self.P[0, 0]))
 
     def predict(self, dt_s: float) -> None:
         if dt_s <= 0:
@@ -114,19 +105,22 @@ class YawBiasFilter:
         self.x[0] = wrap_angle(self.x[0])
         self.P = F @ self.P @ F.T + np.diag([qb, qr])
 
-    def update(self, bias_meas_rad: float, std_rad: float) -> float | None:
-        """Fuse one observation of the bias; returns the change of the bias estimate (None: gated out), rad."""
+    def update(self, bias_meas_rad: float, std_rad: float, source: str = "") -> float | None:
+        """Fuse one observation of the bias; returns the change of the bias estimate (None: gated out), rad.
+
+        ``source`` names the kind of observation (``wall``, ``pnp``): rejections in a row are counted per kind,
+        so the frequent, loose PnP observations do not hide that every wall fix disagrees.
+        """
         y = wrap_angle(bias_meas_rad - self.x[0])
         S = self.P[0, 0] + std_rad ** 2
         if y * y > self.cfg.gate_sigma ** 2 * S:
-            self.n_rejected += 1
-            self._rejects_in_row += 1
-            if self._rejects_in_row < self.cfg.reset_after_rejects:
+            self._rejects_in_row[source] = self._rejects_in_row.get(source, 0) + 1
+            if self._rejects_in_row[source] < self.cfg.reset_after_rejects:
                 return None
             self.P[0, 0] = max(self.P[0, 0], math.radians(self.cfg.initial_yaw_std_deg) ** 2)
             self.P[0, 1] = self.P[1, 0] = 0.0
             S = self.P[0, 0] + std_rad ** 2
-        self._rejects_in_row = 0
+        self._rejects_in_row[source] = 0
         K = self.P[:, 0] / S
         self.x = self.x + K * y
         self.x[0] = wrap_angle(self.x[0])

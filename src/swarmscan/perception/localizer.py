@@ -28,7 +28,7 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, InputDataError
-from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch
+from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, wrap_angle
 from swarmscan.perception.features import to_gray
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
@@ -164,10 +164,6 @@ class PoseEstimate:
         return self.T_world_cam.yaw_pitch_roll()[0]
 
 
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
-
-
 def _rot_angle(R: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
@@ -211,14 +207,14 @@ class DroneLocalizer:
 
     # ----------------------------------------------------------------- telemetry -> filter
     def _yaw_est(self, att: np.ndarray) -> float:
-        return _wrap(float(att[2]) - (self.heading.bias_rad if self.heading is not None else 0.0))
+        return wrap_angle(float(att[2]) - (self.heading.bias_rad if self.heading is not None else 0.0))
 
     def _apply_telemetry(self, telemetry: list[Telemetry]) -> None:
         yaws, heights = [], []
         for tm in sorted(telemetry, key=lambda m: m.t_s):
             att = np.asarray(tm.attitude_rpy_rad, float)
             if self.heading is None:
-                self.heading = YawBiasFilter(_wrap(float(att[2]) - self._yaw0), self.config.heading)
+                self.heading = YawBiasFilter(wrap_angle(float(att[2]) - self._yaw0), self.config.heading)
                 first_sample = True
             else:
                 first_sample = False
@@ -373,7 +369,8 @@ class DroneLocalizer:
         if np.hypot(x[0], x[1]) < 0.5:
             return
         self._pnp_yaw = float(np.arctan2(x[0], -x[1]))
-        self.heading.update(_wrap(self._frame_yaw_imu - self._pnp_yaw), np.radians(self.config.heading.pnp_yaw_std_deg))
+        self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
+                            np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
 
     def _wall_fix(self, wall_points_world: np.ndarray, pitch_rad: float, t_s: float) -> Pose | None:
         """Heading from the wall in view; the map built since the last fix turns with it.
@@ -395,24 +392,24 @@ class DroneLocalizer:
         fix = wall_heading_error(wall_points_world, hc)
         if fix is None:
             return None
-        true_yaw = _wrap(self._pnp_yaw - fix.error_rad)
-        db = self.heading.update(_wrap(self._frame_yaw_imu - true_yaw), np.radians(hc.wall_fix_std_deg))
+        true_yaw = wrap_angle(self._pnp_yaw - fix.error_rad)
+        db = self.heading.update(wrap_angle(self._frame_yaw_imu - true_yaw), np.radians(hc.wall_fix_std_deg),
+                                 source="wall")
         if db is None:
             logger.debug("wall fix t=%.1f rejected: map error %.2f deg", t_s, np.degrees(fix.error_rad))
             return None
         self.heading.n_wall_fixes += 1
         turn = -db  # the estimated heading changes by minus the bias change
-        c, s = np.cos(turn), np.sin(turn)
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        delta = Pose(Rz, self._fix_pivot - Rz @ self._fix_pivot)
+        R_turn = Rz(turn)
+        delta = Pose(R_turn, self._fix_pivot - R_turn @ self._fix_pivot)
         n = self.landmarks.n
         young = np.flatnonzero(self.landmarks.created_s[:n] > self._fix_t_s)
         if young.size:
             self.landmarks.xyz[young] = delta.apply(self.landmarks.xyz[young])
-            self.landmarks.view_dir[young] = self.landmarks.view_dir[young] @ Rz.T
+            self.landmarks.view_dir[young] = self.landmarks.view_dir[young] @ R_turn.T
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
-        self.kf.x[3:] = Rz @ self.kf.x[3:]
-        self.R_world_cam = Rz @ self.R_world_cam
+        self.kf.x[3:] = R_turn @ self.kf.x[3:]
+        self.R_world_cam = R_turn @ self.R_world_cam
         if self._kf_pose is not None:
             self._kf_pose = delta @ self._kf_pose
         if self._boot is not None:

@@ -155,9 +155,8 @@ def _write_flight_outputs(run: RunFolder, mission, result: MissionResult, fleet)
         t_gt = np.array([truth.frame_time(plan.id, s) for s in seqs])
         write_tum(run.trajectory(plan.id, "est"), lg.t_s, lg.T_world_cam_est)
         write_tum(run.trajectory(plan.id, "gt"), t_gt, list(gt_poses.values()))
-        err = trajectory_errors((np.asarray(lg.t_s), lg.T_world_cam_est), (t_gt, list(gt_poses.values())))
-        err_origin = trajectory_errors((np.asarray(lg.t_s), lg.T_world_cam_est), (t_gt, list(gt_poses.values())),
-                                       align="origin")
+        est, gt = (np.asarray(lg.t_s), lg.T_world_cam_est), (t_gt, list(gt_poses.values()))
+        err, err_origin = trajectory_errors(est, gt), trajectory_errors(est, gt, align="origin")
         traj_plot[plan.id] = (lg.positions_est, np.array([p.t for p in gt_poses.values()]), plan.positions)
         summaries.append(FlightSummary(
             plan.id, err["mae_m"], err["std_m"], err["max_m"], err["ate_rmse_m"], truth.path_length_m(plan.id),

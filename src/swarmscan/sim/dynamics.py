@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmscan.errors import ConfigError
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Pose, Rz, wrap_angle
 
 GRAVITY_MPS2 = 9.81
 
@@ -72,11 +72,6 @@ class DynamicsConfig:
             raise ConfigError(f"gimbal_tilt_residual {self.gimbal_tilt_residual} must be in [0, 1]")
 
 
-def Rz(yaw_rad: float) -> np.ndarray:
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def R_world_body(yaw_rad: float, pitch_rad: float, roll_rad: float) -> np.ndarray:
     """Body (FLU) to world rotation (3, 3), ROS convention: Rz(yaw) Ry(pitch) Rx(roll)."""
     cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
@@ -89,11 +84,6 @@ def R_world_body(yaw_rad: float, pitch_rad: float, roll_rad: float) -> np.ndarra
 def _clamp(x: float, lo: float, hi: float) -> float:
     """Scalar clip without numpy's per-call overhead (the physics loop calls it ~10 times a step)."""
     return lo if x < lo else hi if x > hi else x
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
 
 
 @dataclass

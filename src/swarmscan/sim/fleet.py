@@ -40,9 +40,10 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, DroneError
+from swarmscan.geometry import wrap_angle
 from swarmscan.sim.battery import Battery
 from swarmscan.sim.clock import SimClock, Ticker, WallPacer
-from swarmscan.sim.dynamics import DroneState, MultirotorModel, Rz, wrap_angle
+from swarmscan.sim.dynamics import DroneState, MultirotorModel, Rz
 from swarmscan.sim.scenario import Scenario
 from swarmscan.sim.sensors import FrameCamera, TelemetrySensor
 from swarmscan.sim.truth import SimTruth

@@ -24,8 +24,8 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError
-from swarmscan.geometry import CameraIntrinsics, Pose
-from swarmscan.sim.dynamics import DroneState, Rz, wrap_angle
+from swarmscan.geometry import CameraIntrinsics, Pose, wrap_angle
+from swarmscan.sim.dynamics import DroneState, Rz
 
 log = logging.getLogger(__name__)
 
