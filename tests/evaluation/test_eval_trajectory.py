@@ -11,10 +11,9 @@ from swarmscan.evaluation.trajectory import (
     read_tum,
     run_trajectory_errors,
     trajectory_errors,
-    umeyama,
     write_tum,
 )
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Pose, umeyama
 from swarmscan.run_folder import RunFolder
 
 

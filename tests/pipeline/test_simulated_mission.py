@@ -44,6 +44,11 @@ def test_run_folder_holds_images_poses_truth_and_map(tiny_run):
         assert f.image_path.read_bytes()[:2] == b"\xff\xd8"
         errs.append(np.linalg.norm(f.T_world_cam.t - truth[(f.drone_id, f.seq)].t))
     assert float(np.median(errs)) < MAE_BOUND_M
+    # every stored pose carries its uncertainty, which grows along each drone's flight (drift)
+    for d in flight["drones"]:
+        std = np.array([f.pos_std_m for f in sorted(frames, key=lambda f: f.t_s) if f.drone_id == d])
+        assert np.all(np.isfinite(std)) and np.all(std >= 0.3 - 1e-9)
+        assert std[-1] > std[0]
     for d in flight["drones"]:
         est, gt = read_tum(run.trajectory(d, "est")), read_tum(run.trajectory(d, "gt"))
         assert len(est.t_s) == len(gt.t_s) > 100

@@ -215,7 +215,7 @@ class DronePilot:
         store = self.pending_captures > 0 or (cfg.store_every_n_frames and frame.seq % cfg.store_every_n_frames == 0)
         if store:
             seg = self.follower.segments[min(max(self.follower.index - 1, 0), len(self.follower.segments) - 1)]
-            self.runner.store_frame(frame, T, seg)
+            self.runner.store_frame(frame, T, seg, pos_std_m=float(getattr(self.latest, "pos_std_m", np.nan)))
             self.log.frames_stored += 1
             if self.pending_captures:
                 self.log.captures_taken += self.pending_captures
@@ -420,11 +420,12 @@ class MissionRunner:
         roof_z = roof.coordinate_m if roof.found and roof.confidence >= 0.5 else None
         return x_border, roof_z
 
-    def store_frame(self, frame: CameraFrame, T_world_cam: Pose, segment: str) -> None:
+    def store_frame(self, frame: CameraFrame, T_world_cam: Pose, segment: str,
+                    pos_std_m: float = float("nan")) -> None:
         if self.store is None:
             return
         self.store.add(frame.drone_id, frame.seq, frame.t_s, frame.image_rgb, T_world_cam, frame.intrinsics,
-                       segment=segment, jpeg_quality=self.config.jpeg_quality)
+                       pos_std_m=pos_std_m, segment=segment, jpeg_quality=self.config.jpeg_quality)
         if self.on_stored:
             self.on_stored(frame)
 

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
-from swarmscan.evaluation.trajectory import position_error_stats, umeyama
-from swarmscan.geometry import Box3, CameraIntrinsics, Pose
+from swarmscan.evaluation.trajectory import position_error_stats
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose, umeyama
 from swarmscan.run_folder import RunFolder
 
 log = logging.getLogger(__name__)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Pose, umeyama
 from swarmscan.run_folder import atomic_write_text
 
 log = logging.getLogger(__name__)
@@ -96,26 +96,6 @@ def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt_s: float = 0.02) -> tuple
     _, first = np.unique(ib, return_index=True)
     first = np.sort(first)  # keep the estimate's time order
     return ia[first], ib[first]
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
-    """Least-squares (s, R, t) with ``dst ~ s R src + t`` for point sets (N, 3) (Umeyama 1991)."""
-    src = np.asarray(src, float)
-    dst = np.asarray(dst, float)
-    if len(src) < 3:
-        raise ValueError("alignment needs at least 3 point pairs")
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    xs, xd = src - mu_s, dst - mu_d
-    cov = xd.T @ xs / len(src)
-    U, S, Vt = np.linalg.svd(cov)
-    D = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        D[2, 2] = -1
-    R = U @ D @ Vt
-    var_s = (xs ** 2).sum() / len(src)
-    s = float(np.trace(np.diag(S) @ D) / var_s) if with_scale and var_s > 0 else 1.0
-    t = mu_d - s * R @ mu_s
-    return s, R, t
 
 
 def position_error_stats(err_m: np.ndarray) -> dict:

@@ -108,6 +108,12 @@ class LocalizerConfig:
     """Low-pass gain of the optical-flow scale estimate per comparison."""
     flow_scale_limits: tuple[float, float] = (0.8, 1.25)
     """The flow scale estimate is kept inside these bounds."""
+    start_position_std_m: float = 0.3
+    """How well the drone was put at its planned start (by hand), metres: the floor of every position's
+    absolute uncertainty, which nothing on board can remove."""
+    drift_per_metre: float = 0.004
+    """Absolute position drift per metre flown, relative (0.004 = 4 mm/m): the part of the uncertainty the
+    filter's covariance does not see (slow map drift). Measured on the paper scenario: 1-3 m after ~800 m."""
 
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
@@ -154,6 +160,10 @@ class PoseEstimate:
     """(K,) their inverse depth in this camera, 1/m (about 0 for far background)."""
     keyframe_gray: np.ndarray | None = None
     """(H, W) uint8 grey (undistorted) image on keyframes, for the edge detectors' sky test; None otherwise."""
+    pos_std_m: float = float("nan")
+    """Absolute position uncertainty (one standard deviation, per axis), metres: the start placement, the
+    drift grown with the distance flown, and the filter's covariance. What photogrammetry weights the pose
+    priors by: the filter's covariance alone is small everywhere, the drift is not."""
 
     @property
     def position_world(self) -> np.ndarray:
@@ -203,6 +213,9 @@ class DroneLocalizer:
         self._boot: tuple[Pose, dict[int, np.ndarray]] | None = None
         self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
         self.n_frames = 0
+        self.path_m = 0.0
+        """Estimated distance flown since the start, metres (drives the drift part of ``pos_std_m``)."""
+        self._p_prev: np.ndarray | None = None
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- telemetry -> filter
@@ -655,6 +668,9 @@ class DroneLocalizer:
                 tracks.kf_px[-len(found_ids):] = found_px.astype(np.float32)
             self._kf_pose = T_tri
         lm_sel = np.flatnonzero(tracks.landmark >= 0)
+        if self._p_prev is not None:
+            self.path_m += float(np.linalg.norm(T.t - self._p_prev))
+        self._p_prev = T.t.copy()
         return PoseEstimate(
             drone_id=frame.drone_id, seq=frame.seq, t_s=frame.t_s, T_world_cam=T,
             velocity_world_mps=self.kf.velocity, position_cov_m2=self.kf.position_cov, status=status,
@@ -662,4 +678,11 @@ class DroneLocalizer:
             new_points_world=new_xyz, new_points_rgb=new_rgb,
             visible_points_world=self.landmarks.xyz[tracks.landmark[lm_sel]].copy(),
             visible_points_px=tracks.px[lm_sel].astype(float), track_px=track_px, track_inv_depth=track_inv,
-            keyframe_gray=gray if step.is_keyframe else None)
+            keyframe_gray=gray if step.is_keyframe else None, pos_std_m=self.position_std_m())
+
+    def position_std_m(self) -> float:
+        """Absolute position uncertainty now (see ``PoseEstimate.pos_std_m``), metres."""
+        c = self.config
+        var = c.start_position_std_m ** 2 + (c.drift_per_metre * self.path_m) ** 2 \
+            + float(np.trace(self.kf.position_cov)) / 3.0
+        return float(np.sqrt(var))

@@ -96,10 +96,14 @@ class MappingConfig:
     does not see the slow drift of visual odometry (decimetres over a facade), and priors held tighter than
     that bend the model instead of only placing and scaling it."""
     max_alignment_residual_sigmas: float = 1.5
-    """A model whose camera centres stay farther than this many prior standard deviations (median) from their
-    priors after the similarity alignment is rejected: it is broken (a wrong registration, a degenerate
-    part of the flight), not merely offset. (On a simulated flight, sound models stayed 0.1-0.2 m from their
-    priors, a broken one 0.8 m, with the default 0.5 m prior deviation.)"""
+    """A model whose camera centres stay farther than this many of their own priors' standard deviations
+    (median) from them after the similarity alignment is rejected: it is broken (a wrong registration, a
+    degenerate part of the flight), not merely offset. Each prior's deviation is the flight's own (start
+    placement plus drift with the distance flown), so drifted priors far from the start do not make a
+    sound model look broken."""
+    max_far_from_prior_fraction: float = 0.2
+    """... or when more than this fraction of its cameras stay beyond 3 of their sigmas: a part of the model
+    registered in the wrong place, which the median does not see while the rest is sound."""
     refine_intrinsics: bool | None = None
     """Refine focal length/distortion in bundle adjustment; None: only when the camera is guessed."""
     min_model_images: int = 5

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import DependencyMissingError, ReconstructionError
-from swarmscan.geometry import Box3, Pose
+from swarmscan.geometry import Box3, Pose, umeyama
 from swarmscan.recon.config import ReconConfig
 from swarmscan.recon.inputs import ImageSet
 
@@ -398,35 +398,56 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
 
 
 def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
-    """Similarity-align the model to the prior camera positions (robust); True if applied."""
+    """Similarity-align the model to the prior camera positions; True if applied.
+
+    A robust start (LO-RANSAC on the positions), then the similarity refined with each prior weighted by its
+    own uncertainty (1/sigma^2, priors farther than 3 sigma left out): a flight's poses are good near its start
+    and drift later, so the start's images place and scale the model and the drifted ones only take part.
+    The model is rejected as broken when its cameras stay, in the median, more than
+    ``max_alignment_residual_sigmas`` of their own priors' sigmas away.
+    """
     pycolmap = import_pycolmap()
     by_name = images.by_name()
-    names, locs = [], []
+    names, locs, stds = [], [], []
     for im in rec.images.values():
         r = by_name.get(im.name)
         if r is not None and r.T_world_cam_prior is not None and im.has_pose:
             names.append(im.name)
             locs.append(r.T_world_cam_prior.t)
+            stds.append(prior_std_m(r.pos_std_m, cfg))
     if len(names) < 3:
         log.warning("mapping: only %d registered images have priors; model left in its own frame", len(names))
         return False
-    std = float(np.median([prior_std_m(r.pos_std_m, cfg) for r in images.records]))
+    locs_a, std_a = np.asarray(locs, float), np.asarray(stds, float)
     ransac = pycolmap.RANSACOptions()
-    ransac.max_error = max(3.0 * std, 0.05)
-    sim = pycolmap.align_reconstruction_to_locations(rec, names, np.asarray(locs, float), 3, ransac)
+    ransac.max_error = max(3.0 * float(np.median(std_a)), 0.05)
+    sim = pycolmap.align_reconstruction_to_locations(rec, names, locs_a, 3, ransac)
     if sim is None:
         log.warning("mapping: alignment to the pose priors failed; model left as mapped")
         return False
     rec.transform(sim)
-    centres = {im.name: im.projection_center() for im in rec.images.values() if im.has_pose}
-    resid = float(np.median([np.linalg.norm(centres[n] - p) for n, p in zip(names, locs, strict=True)]))
-    limit = cfg.mapping.max_alignment_residual_sigmas * std
-    if resid > limit:
-        log.warning("mapping: a model of %d images stays %.2f m (median) from its priors after alignment (limit "
-                    "%.2f m): rejected as broken", len(names), resid, limit)
+    by_im = {im.name: im for im in rec.images.values()}
+    centres = np.array([by_im[n].projection_center() for n in names])
+    scale = float(sim.scale)
+    for _ in range(3):
+        inl = np.linalg.norm(centres - locs_a, axis=1) <= 3.0 * std_a
+        if np.count_nonzero(inl) < 3:
+            break
+        s, R, t = umeyama(centres[inl], locs_a[inl], weights=1.0 / std_a[inl] ** 2)
+        rec.transform(pycolmap.Sim3d(s, pycolmap.Rotation3d(R), t))
+        centres = s * centres @ R.T + t
+        scale *= s
+    z = np.linalg.norm(centres - locs_a, axis=1) / std_a
+    z_med, far = float(np.median(z)), float(np.mean(z > 3.0))
+    limit = cfg.mapping.max_alignment_residual_sigmas
+    if z_med > limit or far > cfg.mapping.max_far_from_prior_fraction:
+        log.warning("mapping: a model of %d images stays %.1f sigma (median; %.2f m) from its priors after "
+                    "alignment, %.0f %% of them beyond 3 sigma (limits %.1f, %.0f %%): rejected as broken",
+                    len(names), z_med, float(np.median(z * std_a)), 100 * far, limit,
+                    100 * cfg.mapping.max_far_from_prior_fraction)
         return False
-    log.info("mapping: aligned to %d prior positions (scale change %.4f, median residual %.2f m)", len(names),
-             float(sim.scale), resid)
+    log.info("mapping: aligned to %d prior positions (scale change %.4f, median residual %.2f m = %.2f sigma)",
+             len(names), scale, float(np.median(z * std_a)), z_med)
     return True
 
 
