@@ -263,6 +263,9 @@ class MappingResult:
     """Models written (``sparse/0``, ``sparse/1``, ...), all in the mission frame when priors exist."""
     num_registered_largest: int = 0
     """Images in the largest model."""
+    num_registered_consistent: int = 0
+    """Of ``num_registered``, the images in models that agree with the priors (all, without priors): a model
+    kept only because it is the largest, though broken, shows here."""
     merges: list = field(default_factory=list)
     """One report per merge of two models that shared images (``merge.MergeReport.to_dict``): shared images,
     the similarity's scale and inliers, the shared cameras' residuals after it, the bundle adjustment."""
@@ -312,8 +315,9 @@ def _merge_shared(pycolmap, models: dict, images: ImageSet, db_path: Path, cfg: 
     return dict(enumerate(merged)), reports
 
 
-def _kept_models(models: dict, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> tuple[list, int]:
-    """Models to keep and the number of distinct images they register.
+def _kept_models(models: dict, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> tuple[list, int, int]:
+    """Models to keep, the number of distinct images they register, and how many of those are in models that
+    agree with the priors (all of them without priors).
 
     Without priors only the largest model is kept (the others live in frames of their own). With priors
     every model of at least ``min_model_images`` images that aligns to the priors is kept: they all sit in
@@ -321,18 +325,21 @@ def _kept_models(models: dict, images: ImageSet, cfg: ReconConfig, use_priors: b
     """
     ordered = sorted(models.values(), key=lambda r: r.num_reg_images(), reverse=True)
     if not use_priors:
-        return ordered[:1], ordered[0].num_reg_images() if ordered else 0
-    kept, names = [], set()
+        n = ordered[0].num_reg_images() if ordered else 0
+        return ordered[:1], n, n
+    kept, names, sound = [], set(), set()
     for rec in ordered:
         if rec.num_reg_images() < cfg.mapping.min_model_images:
             continue
+        reg = {im.name for im in rec.images.values() if im.has_pose}
         if align_to_priors(rec, images, cfg):
             kept.append(rec)
-            names |= {im.name for im in rec.images.values() if im.has_pose}
+            names |= reg
+            sound |= reg
         elif not kept:  # the largest model is kept even if it cannot be aligned
             kept.append(rec)
-            names |= {im.name for im in rec.images.values() if im.has_pose}
-    return kept, len(names)
+            names |= reg
+    return kept, len(names), len(sound)
 
 
 def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConfig) -> MappingResult:
@@ -355,7 +362,7 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
     sparse = model_dir.parent
     tmp = Path(tempfile.mkdtemp(prefix=".mapping.", dir=sparse))
     try:
-        best, best_n, used, n_models, best_merges = None, 0, "", 0, []
+        best, best_key, used, n_models, best_merges = None, (0, 0), "", 0, []
         for k, m in enumerate(tries):
             models = _map_once(pycolmap, m, images, db_path, tmp / f"{k}_{m}", cfg)
             if not models:
@@ -363,16 +370,18 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
                 continue
             n_mapped = len(models)
             models, merges = _merge_shared(pycolmap, models, images, db_path, cfg, use_priors)
-            kept, n_reg = _kept_models(models, images, cfg, use_priors)
-            log.info("mapping (%s): %d model(s), %d after merging, %d kept, %d/%d images registered", m, n_mapped,
-                     len(models), len(kept), n_reg, n)
-            if best is None or n_reg > best_n:
-                best, best_n, used, n_models, best_merges = kept, n_reg, m, n_mapped, merges
-            if best_n >= cfg.mapping.fallback_below_fraction * n:
+            kept, n_reg, n_sound = _kept_models(models, images, cfg, use_priors)
+            log.info("mapping (%s): %d model(s), %d after merging, %d kept, %d/%d images registered, %d in models "
+                     "that agree with the priors", m, n_mapped, len(models), len(kept), n_reg, n, n_sound)
+            # a model that disagrees with the flight is worth less than a smaller one that agrees
+            if best is None or (n_sound, n_reg) > best_key:
+                best, best_key, used, n_models, best_merges = kept, (n_sound, n_reg), m, n_mapped, merges
+            if best_key[0] >= cfg.mapping.fallback_below_fraction * n:
                 break
         if not best:
             raise ReconstructionError("mapping: no model could be initialised (too few matches between images; "
                                       "they may not overlap)")
+        best_n = best_key[1]
         frac = best_n / max(1, n)
         if frac < cfg.mapping.min_registered_fraction:
             raise ReconstructionError(f"mapping: only {best_n} of {n} images registered ({frac:.0%}); the images do "
@@ -389,7 +398,7 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
             d.rename(sparse / str(k))
         res = MappingResult(n, best_n, int(sum(r.num_points3D() for r in best)), n_models, use_priors,
                             float(best[0].compute_mean_reprojection_error()), used, len(best),
-                            best[0].num_reg_images(), [r.to_dict() for r in best_merges])
+                            best[0].num_reg_images(), best_key[0], [r.to_dict() for r in best_merges])
         log.info("mapping: %d/%d images registered in %d model(s) (%s), %d points, reprojection %.2f px", best_n, n,
                  len(best), used, res.num_points, res.mean_reproj_error_px)
         return res
