@@ -11,7 +11,7 @@ import pytest
 from swarmscan.errors import InputDataError, ReconstructionError
 from swarmscan.geometry import CameraIntrinsics, Pose
 from swarmscan.recon.dense import estimate_normals, fuse_points
-from swarmscan.recon.pairs import pose_guided_pairs
+from swarmscan.recon.pairs import estimate_depths_from_points, pose_guided_pairs
 from swarmscan.recon.stages import Stage, StageChain
 
 K = CameraIntrinsics.from_fov(640, 480, np.radians(70))
@@ -37,6 +37,20 @@ def test_pose_guided_pairs_across_drones_and_streams():
     pairs = set(pose_guided_pairs(a + b, [K] * 10, 5.0, streams=streams, max_neighbors=3))
     assert any(i < 5 <= j for i, j in pairs)  # neighbouring sub-areas get linked
     assert all((k, k + 1) in pairs for k in range(4))  # each drone's own stream is linked
+
+
+def test_scene_depth_is_the_nearest_surface_not_what_lies_behind_it():
+    # a wall 5 m in front of the cameras, and four times as many points behind it (the back facade, the
+    # scenery: the online map holds them all, without occlusion)
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([rng.uniform(-10, 20, 4000), rng.normal(0, 0.05, 4000), rng.uniform(0, 10, 4000)])
+    behind = np.column_stack([rng.uniform(-30, 40, 16000), rng.uniform(15, 60, 16000), rng.uniform(0, 20, 16000)])
+    stray = np.array([[3.0, -3.0, 2.0], [4.0, -2.0, 2.5]])  # a few noisy points in front of the wall
+    poses = [Pose.from_yaw_pitch([x, -5.0, 3.0], np.pi / 2, 0.0) for x in (0.0, 5.0, 10.0)]
+    poses.append(Pose.from_yaw_pitch([5.0, -5.0, 3.0], -np.pi / 2, 0.0))  # looks away: nothing in view
+    d = estimate_depths_from_points(poses, [K] * 4, np.vstack([wall, behind, stray]), default_m=7.0)
+    assert np.allclose(d[:3], 5.0, atol=0.25)
+    assert d[3] == 7.0
 
 
 def test_fusion_keeps_only_points_confirmed_by_two_pairs():

@@ -107,20 +107,38 @@ def pose_guided_pairs(poses: list[Pose], intrinsics: list[CameraIntrinsics], dep
 
 
 def estimate_depths_from_points(poses: list[Pose], intrinsics: list[CameraIntrinsics], points_world: np.ndarray,
-                                default_m: float) -> np.ndarray:
-    """Median depth (N,) of the given world points seen by each view (e.g. the online map); default if none."""
+                                default_m: float, cells: tuple[int, int] = (16, 12), kth: int = 3) -> np.ndarray:
+    """Distance (N,) from each view to the nearest surface in its view, from world points (e.g. the online
+    map); ``default_m`` where too few points are in view.
+
+    The map holds every drone's points: seen from the front facade, the back facade and the scenery behind
+    the building project into the view too, and outnumber the wall (the median depth of all points in view
+    was 45 m for a wall 5 m away). A coarse z-buffer keeps the near surface: the image is cut into
+    ``cells``, each cell gives the ``kth`` nearest of its points (a few stray points in front of the wall do
+    not count), and the view's depth is the median over the cells.
+    """
     out = np.full(len(poses), float(default_m))
     if points_world is None or len(points_world) == 0:
         return out
     pts = np.asarray(points_world, float)
-    if len(pts) > 20000:
-        pts = pts[np.random.default_rng(0).choice(len(pts), 20000, replace=False)]
+    if len(pts) > 200000:
+        pts = pts[np.random.default_rng(0).choice(len(pts), 200000, replace=False)]
+    nx, ny = cells
     for k, (T, K) in enumerate(zip(poses, intrinsics, strict=True)):
-        p_cam = T.inverse().apply(pts)
-        uv, z = K.project(p_cam)
+        uv, z = K.project(T.inverse().apply(pts))
         ok = (z > 0.3) & (uv[:, 0] >= 0) & (uv[:, 0] < K.width) & (uv[:, 1] >= 0) & (uv[:, 1] < K.height)
-        if ok.sum() >= 10:
-            out[k] = float(np.median(z[ok]))
+        if ok.sum() < 10:
+            continue
+        uv, z = uv[ok], z[ok]
+        cell = (np.minimum((uv[:, 1] * ny / K.height).astype(int), ny - 1) * nx
+                + np.minimum((uv[:, 0] * nx / K.width).astype(int), nx - 1))
+        order = np.lexsort((z, cell))  # by cell, nearest first
+        cell, z = cell[order], z[order]
+        first = np.r_[0, np.flatnonzero(np.diff(cell)) + 1]
+        counts = np.diff(np.r_[first, len(cell)])
+        near = z[first[counts >= kth] + kth - 1]
+        if len(near):
+            out[k] = float(np.median(near))
     return out
 
 

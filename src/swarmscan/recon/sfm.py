@@ -154,9 +154,10 @@ def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None,
                   mission: Path | None = None) -> np.ndarray:
     """Distance from each camera to the surface it looks at, from what the flight knew.
 
-    In order: a configured value; the optical axis cast onto the planner's rough building box (a little
-    short of the wall, since the box is grown by a margin); the online map's points in view; the
-    mission's distance D; 10 m.
+    In order: a configured value; the online map's nearest surface in view (what the flight measured); where
+    the map has too few points in view, the optical axis cast onto the planner's rough building box (rough:
+    on the paper scenario it put the walls 2-3 m nearer than they are, and footprints that small left
+    images without a partner); the mission's distance D; 10 m.
     """
     from swarmscan.recon.pairs import depth_to_box, estimate_depths_from_points
 
@@ -166,21 +167,26 @@ def _scene_depths(images: ImageSet, cfg: ReconConfig, online_map: Path | None,
         return np.full(len(poses), float(cfg.matching.scene_depth_m))
     box, dist = _mission_hints(mission)
     default = dist or 10.0
-    if box is not None:
-        depth = depth_to_box(poses, box)
-        ok = np.isfinite(depth) & (depth > 0.3)
-        if ok.mean() > 0.5:
-            log.info("scene depth from the mission's building box: median %.1f m", float(np.median(depth[ok])))
-            return np.where(ok, depth, default)
+    depth = np.full(len(poses), np.nan)
     if online_map is not None and online_map.exists():
         try:
             import trimesh
 
             pts = np.asarray(trimesh.load(online_map, process=False).vertices, float)
-            return estimate_depths_from_points(poses, intr, pts, default)
+            depth = estimate_depths_from_points(poses, intr, pts, np.nan)
         except Exception as exc:  # noqa: BLE001 - the online map only refines a default
-            log.warning("online map %s unusable for scene depth (%s); using %.1f m", online_map, exc, default)
-    return np.full(len(poses), default)
+            log.warning("online map %s unusable for scene depth (%s)", online_map, exc)
+    n_map = int(np.count_nonzero(np.isfinite(depth)))
+    if box is not None:
+        from_box = depth_to_box(poses, box)
+        fill = ~np.isfinite(depth) & np.isfinite(from_box) & (from_box > 0.3)
+        depth[fill] = from_box[fill]
+    n_box = int(np.count_nonzero(np.isfinite(depth))) - n_map
+    if np.isfinite(depth).any():
+        log.info("scene depth: median %.1f m (%d views from the online map, %d from the rough building box, %d "
+                 "default %.1f m)", float(np.nanmedian(depth)), n_map, n_box,
+                 int(np.count_nonzero(~np.isfinite(depth))), default)
+    return np.where(np.isfinite(depth), depth, default)
 
 
 def select_pairs(images: ImageSet, cfg: ReconConfig, online_map: Path | None = None,
