@@ -125,3 +125,25 @@ def test_a_pair_too_narrow_for_its_search_is_skipped_not_fatal(texture):
     (vi, a), (vj, b) = wall_view(0.0, texture, (0.5, 4.0, 4.2)), wall_view(3.5, texture, (0.5, 4.0, 4.2))
     with pytest.raises(UnusablePairError, match="too small for a disparity search"):
         stereo_pair_disparity(vi, vj, DenseConfig(), a, b)
+
+
+def test_checking_pairs_are_those_that_measured_the_surface_not_one_in_front(texture):
+    # The view's real partners overlap it partly; pairs looking at a surface in front of the wall (from the
+    # building's other side the front's points project onto the back wall) cover the whole view. With few
+    # checks allowed, those must not take the places of the real partners.
+    views = [wall_view(x, texture) for x in (0.0, 0.8, 1.6)]
+    cfg = DenseConfig(max_check_pairs=2)
+    maps, pts = [], []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        pd, colors = stereo_pair_disparity(views[i][0], views[j][0], cfg, views[i][1], views[j][1])
+        maps.append(pd)
+        pts.append(pair_points(pd, colors)[0])
+    m = maps[0]
+    near16 = int(round(16 * m.f * m.baseline_m / 3.0))  # a surface 1 m in front of the wall, everywhere
+    for _ in range(4):
+        maps.append(PairDisparity(m.R_rect_world, m.centre, m.f, m.cx, m.cy, m.baseline_m, m.stride,
+                                  np.full(m.disp16.shape, near16, np.int16)))
+        pts.append(np.zeros((0, 3)))
+    out = consistent_points(maps, pts, cfg)
+    for k in range(3):
+        assert out[k][0].mean() > 0.5

@@ -345,6 +345,19 @@ def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg:
     return list(iter_consistent_points(pairs, points, cfg))
 
 
+def _agreeing_fraction(pb: PairDisparity, pts: np.ndarray, cfg: DenseConfig) -> float:
+    """Share of the points (N, 3) whose depth pair ``pb`` measured alike (within ``cfg.consistency_px`` pixels of
+    its disparity, and a little more: the probe's own error is not known here)."""
+    if len(pts) == 0:
+        return 0.0
+    z_b, z_map = pb.lookup(pts)
+    ok = np.isfinite(z_map)
+    if not ok.any():
+        return 0.0
+    tol = 2.0 * cfg.consistency_px * pb.depth_sigma(z_b[ok])
+    return float(np.count_nonzero(np.abs(z_map[ok] - z_b[ok]) <= tol)) / len(pts)
+
+
 def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig):
     """Multi-view geometric consistency of the pairs' points; yields per pair (kept mask, refined points), one
     pair at a time so that the caller can fuse them as they come.
@@ -372,7 +385,10 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
         support = np.ones(len(pts), np.int32)
         # The pairs that measured most of p's surface (a sample of its points) check it, at most
         # max_check_pairs of them: support needs few, and the nearly unseen ones cost as much as the others.
-        hit = np.array([np.isfinite(pairs[b].lookup(probe[a])[1]).mean() if b != a else 0.0 for b in range(n)])
+        # A probe counts for q only where q's depth agrees with it: q must have measured this surface, not
+        # one in front of it (from the back facade the front's points project onto the back wall, and such
+        # pairs, ranked by mere overlap, crowded the front's own neighbours out of the 40 on the paper scenario).
+        hit = np.array([_agreeing_fraction(pairs[b], probe[a], cfg) if b != a else 0.0 for b in range(n)])
         order = np.argsort(-hit)[: cfg.max_check_pairs]
         for b in order[hit[order] >= 0.05]:
             pb = pairs[b]
