@@ -93,3 +93,19 @@ def test_a_model_folded_in_two_is_rejected_even_with_loose_priors():
     broken[half:] = (broken[half:] - c) @ Rz.T + c + [8.0, 0, 0]
     assert not align_to_priors(_model(broken), _images(priors, stds), ReconConfig())
     assert align_to_priors(_model(truth), _images(priors, stds), ReconConfig())
+
+
+def test_models_are_counted_by_the_images_that_agree_with_the_flight():
+    from swarmscan.recon.sfm import _kept_models
+
+    truth, path = _flight()
+    rng = np.random.default_rng(3)
+    priors = _drifted(truth, path, rng)
+    stds = np.sqrt(0.3 ** 2 + (0.004 * path) ** 2)
+    broken = truth.copy()
+    broken[20:] = broken[20:][::-1]  # the second half registered in reverse order: a wrong model
+    sound_ids = np.arange(25)
+    sound = _model(truth[sound_ids])
+    kept, n_reg, n_sound = _kept_models({0: _model(broken), 1: sound}, _images(priors, stds), ReconConfig(), True)
+    assert n_reg == len(truth)  # the broken largest is kept (it is the largest) ...
+    assert n_sound == len(sound_ids)  # ... but only the sound model's images count as agreeing
