@@ -30,6 +30,7 @@ from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, InputDataError
 from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, wrap_angle
 from swarmscan.perception.features import to_gray
+from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
@@ -100,14 +101,8 @@ class LocalizerConfig:
     """The barometer's offset is averaged over this long at the start before its height is fused, seconds."""
     height_offset_tau_s: float = 30.0
     """Time constant with which the barometer's slowly drifting offset is re-estimated against the map, s."""
-    flow_scale_window_s: float = 2.0
-    """Flow displacement is compared with the map's displacement over windows this long, seconds."""
-    flow_scale_min_move_m: float = 0.8
-    """... once the drone has moved at least this far horizontally in the window, metres."""
-    flow_scale_gain: float = 0.05
-    """Low-pass gain of the optical-flow scale estimate per comparison."""
-    flow_scale_limits: tuple[float, float] = (0.8, 1.25)
-    """The flow scale estimate is kept inside these bounds."""
+    flow_scale: FlowScaleConfig = field(default_factory=FlowScaleConfig)
+    """The optical flow's scale and the local map scale, learnt together from flow windows and climbs."""
 
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
@@ -186,10 +181,13 @@ class DroneLocalizer:
         self._height_offset_m: float | None = None  # world z minus reported height
         self._height_rejects = 0
         self._height_init: list[tuple[float, float]] = []
-        self.flow_scale = 1.0
-        """Estimated ratio reported / true optical-flow speed (horizontal), learnt against the map."""
+        self.flow_filter = FlowMapScaleFilter(self.config.flow_scale)
+        """Flow scale and local map scale (flow windows against PnP, climbs against the barometer)."""
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
-        self._scale_hist: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, flow disp, map position xy)
+        self._map_disp = np.zeros(2)  # integrated horizontal PnP displacement, anchor jumps left out, map units
+        self._last_pnp_c: np.ndarray | None = None  # the previous PnP camera centre (map)
+        # windows: (t, flow disp, map disp, map position (3,) at the window's start)
+        self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
         self._t_frame: float | None = None
         self._last_att: np.ndarray | None = None
@@ -204,6 +202,11 @@ class DroneLocalizer:
         self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
         self.n_frames = 0
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def flow_scale(self) -> float:
+        """Estimated ratio reported / true optical-flow speed (horizontal)."""
+        return self.flow_filter.flow_scale
 
     # ----------------------------------------------------------------- telemetry -> filter
     def _yaw_est(self, att: np.ndarray) -> float:
@@ -303,26 +306,38 @@ class DroneLocalizer:
             return none
         return True, R_wc, (-R_wc @ tvec.ravel()), mask
 
-    def _learn_flow_scale_and_height(self, c_world: np.ndarray) -> None:
-        """Compare the raw flow with the map over a few seconds (flow scale), and the barometer with the map."""
+    def _learn_flow_scale_and_height(self, c_world: np.ndarray, may_rescale: bool = True) -> np.ndarray:
+        """Compare the raw flow with the map over a few seconds (flow and map scale), and the barometer with the
+        map (its offset); returns ``c_world`` in the map as it is afterwards (rescaled if the map was)."""
         c = self.config
+        fc = c.flow_scale
         t = self._t_s or 0.0
-        self._scale_hist.append((t, self._flow_disp_world.copy(), c_world[:2].copy()))
-        while len(self._scale_hist) > 2 and self._scale_hist[1][0] <= t - c.flow_scale_window_s:
+        if self._last_pnp_c is not None:
+            step = c_world - self._last_pnp_c
+            self._map_disp += step[:2]
+            self.flow_filter.predict(float(np.linalg.norm(step)), 0.0)
+        self._last_pnp_c = c_world.copy()
+        self._scale_hist.append((t, self._flow_disp_world.copy(), self._map_disp.copy(), c_world.copy()))
+        while len(self._scale_hist) > 2 and self._scale_hist[1][0] <= t - fc.window_s:
             self._scale_hist.pop(0)
-        t0, f0, p0 = self._scale_hist[0]
-        if t - t0 >= c.flow_scale_window_s:
-            d_map = c_world[:2] - p0
+        t0, f0, m0, p0 = self._scale_hist[0]
+        if t - t0 >= fc.window_s:
+            d_map = self._map_disp - m0
             d_flow = self._flow_disp_world - f0
-            if np.linalg.norm(d_map) >= c.flow_scale_min_move_m:
+            length = float(np.linalg.norm(d_map))
+            if length >= fc.min_move_m:
                 k = float(d_flow @ d_map / (d_map @ d_map))
-                lo, hi = c.flow_scale_limits
-                if lo <= k <= hi:
-                    self.flow_scale += c.flow_scale_gain * (k - self.flow_scale)
+                self.flow_filter.predict(0.0, t - t0)
+                self.flow_filter.observe_flow_window(k, length)
                 self._scale_hist = [self._scale_hist[-1]]
+                b = self.flow_filter.proposed_correction()
+                if b is not None and may_rescale:
+                    self._rescale_local(b, p0, t0)
+                    c_world = p0 + b * (c_world - p0)
         if self._height_offset_m is not None and self._last_height_m is not None:
             g = min(1.0, 0.1 / c.height_offset_tau_s)  # PnP arrives at about 10 Hz
             self._height_offset_m += g * (c_world[2] - (self._last_height_m + self._height_offset_m))
+        return c_world
 
     def _translation_given_rotation(self, R_wc: np.ndarray, obj: np.ndarray, img: np.ndarray,
                                     c_guess: np.ndarray) -> np.ndarray:
@@ -416,6 +431,7 @@ class DroneLocalizer:
             self._boot = (delta @ self._boot[0], self._boot[1])
         if abs(turn) > np.radians(0.5):
             self._scale_hist = []
+            self._last_pnp_c = None
         logger.debug("wall fix t=%.1f: map error %.2f deg, turn %.2f deg, bias %.2f deg, rate %.4f deg/s, %d pts",
                      t_s, np.degrees(fix.error_rad), np.degrees(turn), np.degrees(self.heading.bias_rad),
                      np.degrees(self.heading.rate_radps), fix.n_inliers)
@@ -426,10 +442,17 @@ class DroneLocalizer:
         self._fix_t_s = t_s
         return delta
 
-    def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float) -> None:
+    def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float, jump: bool = False) -> np.ndarray:
+        """Fuse a PnP camera centre; returns it as it is in the map afterwards (the tracked map may be rescaled).
+
+        ``jump``: the pose comes from another part of the map (re-found older landmarks) — its step from the
+        previous PnP pose is a drift correction, not motion, and is left out of the scale windows."""
         self.R_world_cam = R_wc
+        if jump:
+            self._last_pnp_c = c_world.copy()
         if self.kf.update_position(c_world, np.eye(3) * std_m ** 2):
-            self._learn_flow_scale_and_height(c_world)
+            return self._learn_flow_scale_and_height(c_world, may_rescale=not jump)
+        return c_world
 
     def _rescale(self, b: float) -> None:
         """Scale everything metric the localizer holds by ``b`` about the start position."""
@@ -442,7 +465,37 @@ class DroneLocalizer:
         if self._boot is not None:
             self._boot = (Pose(self._boot[0].R, p0 + b * (self._boot[0].t - p0)), self._boot[1])
         self._scale_hist = []
+        self._last_pnp_c = None
         self.scale_observer.rescale_buffer(b, float(p0[2]))
+
+    def _rescale_local(self, b: float, pivot: np.ndarray, t_since_s: float) -> None:
+        """Scale the part of the map being tracked by ``b`` about ``pivot`` (a camera centre ``t_since_s`` ago).
+
+        The flow windows measure the scale of the map the camera tracks now, which drifts as triangulation extends
+        it; the older map (out of view) is left as it is. Landmarks tracked now or created since the window began,
+        the filter's state and the keyframe pose are scaled together, so PnP on them agrees with the corrected
+        pose at once and the next triangulations extend the map at the corrected scale.
+        """
+        lm = self.landmarks
+        n = lm.n
+        sel = np.zeros(n, bool)
+        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
+        sel[tracked[tracked < n]] = True
+        sel |= lm.created_s[:n] >= t_since_s
+        lm.xyz[:n][sel] = pivot + b * (lm.xyz[:n][sel] - pivot)
+        self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
+        self.kf.x[3:] *= b
+        if self._kf_pose is not None:
+            self._kf_pose = Pose(self._kf_pose.R, pivot + b * (self._kf_pose.t - pivot))
+        if self._boot is not None:
+            self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
+        self._scale_hist = []
+        self._last_pnp_c = None
+        self.scale_observer.rescale_buffer(b, float(pivot[2]))
+        self.flow_filter.map_rescaled(b)
+        self.flow_filter.total_correction *= b
+        logger.debug("tracked map rescaled by %.4f from the flow (%d landmarks; flow scale %.4f)", b,
+                     int(np.count_nonzero(sel)), self.flow_filter.flow_scale)
 
     # ----------------------------------------------------------------- re-finding the older map
     def _refind(self, gray: np.ndarray, T_world_cam: Pose, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -556,7 +609,7 @@ class DroneLocalizer:
                 R_wc = self._fused_rotation(R_wc, R_pred, dt_frame)
                 obj_in = self.landmarks.xyz[tracks.landmark[sel[inl]]]
                 c_w = self._translation_given_rotation(R_wc, obj_in, tracks.px[sel[inl]].astype(float), c_w)
-                self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
+                c_w = self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
                 T_vis = Pose(R_wc, c_w)
                 if step.is_keyframe:
                     turn = self._wall_fix(obj_in, float(frame.gimbal_pitch_rad), frame.t_s)
@@ -572,9 +625,13 @@ class DroneLocalizer:
         if status != "map":
             self.R_world_cam = R_pred if not first else self.R_world_cam
         if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None:
+            n_windows = self.scale_observer.n_windows
             b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m)
+            if self.scale_observer.n_windows > n_windows and self.scale_observer.last_window is not None:
+                self.flow_filter.observe_baro_window(*self.scale_observer.last_window)
             if b is not None:
                 self._rescale(b)
+                self.flow_filter.map_rescaled(b)
                 T_vis = Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
         T = Pose(self.R_world_cam, self.kf.position)
         new_xyz = np.zeros((0, 3))
@@ -593,7 +650,7 @@ class DroneLocalizer:
                     R_wc = self._fused_rotation(R_wc, R_pred, 0.0)
                     c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl],
                                                            c_w)
-                    self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m)
+                    c_w = self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m, jump=True)
                     T = Pose(self.R_world_cam, self.kf.position)
                     T_vis = Pose(R_wc, c_w)
                     found_ids, found_px = found_ids[inl], found_px[inl]

@@ -49,6 +49,9 @@ class BaroScaleObserver:
         self.n_windows = 0
         self.total_correction = 1.0
         """Product of every correction applied so far (1 = the bootstrap scale was right)."""
+        self.last_window: tuple[float, float] | None = None
+        """The latest accepted window: (slope of barometric against visual height, its relative error), for
+        observers of the map scale that need the windows one by one."""
 
     def add(self, t_s: float, z_visual_m: float, height_baro_m: float) -> float | None:
         """Add one sample; returns a scale factor to apply to the map (about the start) or None."""
@@ -69,6 +72,7 @@ class BaroScaleObserver:
         span = float(z.max() - z.min())
         info = (span / c.window_height_std_m) ** 2
         # slope of barometric against visual height, relative to the scale applied so far
+        self.last_window = (sxy / sxx, c.window_height_std_m / span)
         self._info_err += info * (sxy / sxx - 1.0)
         self._info += info
         self.n_windows += 1

@@ -1,0 +1,151 @@
+"""The optical flow's scale and the local scale of the map, estimated together.
+
+Two unknown scales meet whenever the drone moves horizontally under PnP:
+
+* ``g = log(reported / true flow speed)`` — a constant of the drone (a few per cent, its flow sensor's error);
+* ``a = log(map / true length)`` of the part of the map the camera is tracking now — zero after the bootstrap
+  and the barometer's corrections, but it drifts slowly wherever the map is extended by triangulation alone
+  (monocular scale drift: over a 45 m roof crossing a few per cent, i.e. metres).
+
+A window of flow displacement against map displacement observes only their difference, ``g - a``. The barometer
+separates them: on every climb its slope against the visual height observes ``-a`` (metric and unbiased), so on
+the facades, where the snake climbs one row at a time, ``g`` is learnt against a map the barometer vouches for.
+Over a roof there are no climbs; ``g`` is then known (a constant) and the flow windows keep observing ``a`` —
+the drift the map would otherwise carry into the back facade. Learning the flow scale against the map alone (a
+low-pass of the ratio, the former approach) made the flow follow the map's drift instead of measuring it.
+
+:class:`FlowMapScaleFilter` is a two-state linear Kalman filter on ``x = [g, a]``; ``a`` random-walks with the
+distance flown. The localizer applies a correction when the filter's ``a`` is significant and tells the filter
+(``map_rescaled``), which moves ``a`` back by the applied amount.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmscan.errors import ConfigError
+
+logger = logging.getLogger(__name__)
+
+_CHI2_1DOF_GATE = 8.81  # 99.7 %
+
+
+@dataclass(frozen=True)
+class FlowScaleConfig:
+    """Noise model of the flow/map scale filter and when its map corrections are applied."""
+
+    window_s: float = 2.0
+    """Flow displacement is compared with the map's displacement over windows this long, seconds."""
+    min_move_m: float = 0.8
+    """A window counts once the drone has moved at least this far horizontally in it, metres."""
+    window_disp_std_m: float = 0.03
+    """Error of one window's displacement comparison (flow white noise integrated, the two PnP end points),
+    metres; the window's relative error is this over its length."""
+    flow_prior_std: float = 0.05
+    """Prior uncertainty of the flow scale (relative): low-cost flow sensors are off by a few per cent."""
+    map_prior_std: float = 0.02
+    """Prior uncertainty of the map's scale before the barometer has seen a climb (relative)."""
+    map_drift_per_sqrt_m: float = 0.0015
+    """Random walk of the local map scale per square root of a metre flown (monocular scale drift)."""
+    flow_drift_per_sqrt_s: float = 1e-5
+    """Random walk of the flow scale per square root of a second (it is a constant of the drone)."""
+    max_window_deviation: float = 0.2
+    """A window whose ratio is farther than this from 1 (relative) is an outlier (a PnP jump, a turn)."""
+    correct_map: bool = True
+    """Apply the estimated map scale error to the map being tracked (else only the flow scale is learnt)."""
+    max_flow_std_for_correction: float = 0.01
+    """The map is corrected only once the flow scale is known this well (relative): before the barometer has
+    seen enough climbs, a flow window cannot tell the flow's error from the map's."""
+    min_correction: float = 0.003
+    """A map correction is applied once the estimated relative scale error exceeds this (the posterior mean is
+    applied as it is: waiting for significance would leave a saw-tooth of errors the size of its uncertainty)."""
+    max_step_correction: float = 0.02
+    """At most this relative correction at a time (the rest follows on the next windows)."""
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
+                     "max_flow_std_for_correction"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
+        if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
+            raise ConfigError("flow_scale random walks must be >= 0")
+
+
+class FlowMapScaleFilter:
+    """Kalman filter on ``[log flow scale, log local map scale]`` (both relative to the truth)."""
+
+    def __init__(self, config: FlowScaleConfig | None = None) -> None:
+        self.config = config or FlowScaleConfig()
+        c = self.config
+        self.x = np.zeros(2)
+        self.P = np.diag([c.flow_prior_std ** 2, c.map_prior_std ** 2])
+        self.n_flow_windows = 0
+        self.n_baro_windows = 0
+        self.total_correction = 1.0
+        """Product of every map correction applied from this filter."""
+
+    @property
+    def flow_scale(self) -> float:
+        """Estimated reported / true optical-flow speed."""
+        return float(math.exp(self.x[0]))
+
+    @property
+    def map_scale_error(self) -> float:
+        """Estimated map / true length of the map being tracked, minus 1."""
+        return float(math.expm1(self.x[1]))
+
+    def predict(self, distance_m: float, dt_s: float) -> None:
+        """The map scale random-walks with the distance flown, the flow scale (barely) with time."""
+        c = self.config
+        self.P[1, 1] += c.map_drift_per_sqrt_m ** 2 * max(distance_m, 0.0)
+        self.P[0, 0] += c.flow_drift_per_sqrt_s ** 2 * max(dt_s, 0.0)
+
+    def _update(self, y: float, H: np.ndarray, r: float) -> bool:
+        S = float(H @ self.P @ H) + r
+        innov = y - float(H @ self.x)
+        if innov * innov > _CHI2_1DOF_GATE * S:
+            return False
+        K = self.P @ H / S
+        self.x = self.x + K * innov
+        I_KH = np.eye(2) - np.outer(K, H)
+        self.P = I_KH @ self.P @ I_KH.T + np.outer(K, K) * r
+        return True
+
+    def observe_flow_window(self, ratio: float, length_m: float) -> bool:
+        """One window: flow displacement over map displacement (projected), over ``length_m`` metres of map.
+
+        Returns False if rejected (outlier or gated out)."""
+        c = self.config
+        if not (np.isfinite(ratio) and ratio > 0 and abs(ratio - 1.0) <= c.max_window_deviation):
+            return False
+        rel_std = c.window_disp_std_m / max(length_m, 1e-6)
+        ok = self._update(math.log(ratio), np.array([1.0, -1.0]), rel_std ** 2)
+        self.n_flow_windows += ok
+        return ok
+
+    def observe_baro_window(self, slope: float, rel_std: float) -> bool:
+        """One climb: barometric over visual height change (true / map length), with its relative error."""
+        if not (np.isfinite(slope) and slope > 0 and rel_std > 0):
+            return False
+        ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2)
+        self.n_baro_windows += ok
+        return ok
+
+    def map_rescaled(self, factor: float) -> None:
+        """The map being tracked was multiplied by ``factor`` (by this filter's correction or another's)."""
+        self.x[1] += math.log(factor)
+
+    def proposed_correction(self) -> float | None:
+        """Factor to multiply the tracked map by, or None while the error is small."""
+        c = self.config
+        if not c.correct_map:
+            return None
+        a = float(self.x[1])
+        if abs(a) < c.min_correction or math.sqrt(max(self.P[0, 0], 0.0)) > c.max_flow_std_for_correction:
+            return None
+        step = float(np.clip(-a, -c.max_step_correction, c.max_step_correction))
+        return math.exp(step)

@@ -1,0 +1,90 @@
+"""The flow/map scale filter on synthetic windows: facade climbs teach it the flow scale, the roof's level flight
+then shows the map's scale drift through the flow."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from swarmscan.errors import ConfigError
+from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
+
+WINDOW_M = 2.0
+"""Horizontal length of one flow window, metres (2 s at 1 m/s)."""
+
+
+def _fly(flt: FlowMapScaleFilter | None, rng: np.random.Generator, flow_scale: float, n_facade: int, n_roof: int,
+         drift_per_window: float) -> tuple[list[float], float]:
+    """Simulate windows: the true map scale drifts by ``drift_per_window`` (relative) each window; on the facade
+    every 12th window is also a climb the barometer sees. Corrections the filter proposes are applied to the map.
+    Returns the true map scale error (map / true - 1) after every window and the filter's flow scale."""
+    map_scale = 1.0
+    errors = []
+    for i in range(n_facade + n_roof):
+        map_scale *= 1.0 + drift_per_window
+        if flt is None:
+            errors.append(map_scale - 1.0)
+            continue
+        flt.predict(WINDOW_M, 2.0)
+        disp_noise = 0.02 * rng.standard_normal()
+        ratio = flow_scale / map_scale * (1.0 + disp_noise / WINDOW_M)
+        flt.observe_flow_window(ratio, WINDOW_M)
+        if i < n_facade and i % 12 == 11:
+            span = 4.4
+            slope = (1.0 / map_scale) * (1.0 + 0.05 * rng.standard_normal() / span)
+            flt.observe_baro_window(slope, 0.05 / span)
+        b = flt.proposed_correction()
+        if b is not None:
+            map_scale *= b
+            flt.map_rescaled(b)
+        errors.append(map_scale - 1.0)
+    return errors, (flt.flow_scale if flt is not None else float("nan"))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_flow_scale_learnt_on_climbs_then_holds_the_map_scale_on_level_flight(seed):
+    rng = np.random.default_rng(seed)
+    true_flow = 1.0 + 0.03 * (1 if seed % 2 else -1)
+    drift = 0.0003  # 3 % over 100 windows (200 m): the size seen over the paper scenario's roof
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    errors, flow_est = _fly(flt, rng, true_flow, n_facade=100, n_roof=100, drift_per_window=drift)
+    uncorrected, _ = _fly(None, rng, true_flow, 100, 100, drift)
+    assert abs(flow_est / true_flow - 1.0) < 0.01
+    roof = np.abs(errors[100:])
+    assert roof.max() < 0.012, roof.max()
+    assert abs(uncorrected[-1]) > 0.05  # what the drift would have been without the filter
+    # the position error the map scale makes over the 200 m of level flight
+    assert np.sum(roof) * WINDOW_M < 0.15 * np.sum(np.abs(uncorrected[100:])) * WINDOW_M
+
+
+def test_without_climbs_the_flow_scale_stays_near_its_prior_and_corrections_stay_small():
+    """Flow windows alone see only flow scale / map scale: the split follows the priors, nothing runs away."""
+    rng = np.random.default_rng(3)
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    errors, flow_est = _fly(flt, rng, 1.0, n_facade=0, n_roof=200, drift_per_window=0.0)
+    assert abs(flow_est - 1.0) < 0.01
+    assert np.max(np.abs(errors)) < 0.01
+
+
+def test_outlier_windows_are_rejected():
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    assert not flt.observe_flow_window(1.5, WINDOW_M)  # a PnP jump in the window
+    assert not flt.observe_flow_window(float("nan"), WINDOW_M)
+    assert flt.observe_flow_window(1.01, WINDOW_M)
+    assert flt.n_flow_windows == 1
+
+
+def test_map_rescaled_moves_the_map_scale_state():
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    flt.x[1] = math.log(1.02)
+    flt.map_rescaled(1.0 / 1.02)
+    assert abs(flt.map_scale_error) < 1e-12
+
+
+def test_config_validation():
+    with pytest.raises(ConfigError):
+        FlowScaleConfig(window_disp_std_m=0.0)
+    with pytest.raises(ConfigError):
+        FlowScaleConfig(map_drift_per_sqrt_m=-1.0)
