@@ -57,9 +57,10 @@ class FlowScaleConfig:
     """A window whose ratio is farther than this from 1 (relative) is an outlier (a PnP jump, a turn)."""
     correct_map: bool = True
     """Apply the estimated map scale error to the map being tracked (else only the flow scale is learnt)."""
-    max_flow_std_for_correction: float = 0.01
+    max_flow_std_for_correction: float = 0.03
     """The map is corrected only once the flow scale is known this well (relative): before the barometer has
-    seen enough climbs, a flow window cannot tell the flow's error from the map's."""
+    seen a climb or two, a flow window cannot tell the flow's error from the map's (0.01 kept a nadir test flight
+    with 1.5 m climbs from ever correcting: MAE 0.48 m against 0.20 m)."""
     min_correction: float = 0.003
     """A map correction is applied once the estimated relative scale error exceeds this (the posterior mean is
     applied as it is: waiting for significance would leave a saw-tooth of errors the size of its uncertainty)."""
