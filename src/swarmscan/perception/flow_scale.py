@@ -57,10 +57,10 @@ class FlowScaleConfig:
     """A window whose ratio is farther than this from 1 (relative) is an outlier (a PnP jump, a turn)."""
     correct_map: bool = True
     """Apply the estimated map scale error to the map being tracked (else only the flow scale is learnt)."""
-    max_flow_std_for_correction: float = 0.03
-    """The map is corrected only once the flow scale is known this well (relative): before the barometer has
-    seen a climb or two, a flow window cannot tell the flow's error from the map's (0.01 kept a nadir test flight
-    with 1.5 m climbs from ever correcting: MAE 0.48 m against 0.20 m)."""
+    min_baro_windows_for_correction: int = 1
+    """The map is corrected only once the barometer has seen this many climbs: before, a flow window cannot
+    tell the flow's error from the map's. (Waiting for the flow scale to be known to 1 % kept a nadir test
+    flight with 1.5 m climbs from ever correcting: MAE 0.48 m against 0.20 m.)"""
     min_correction: float = 0.003
     """A map correction is applied once the estimated relative scale error exceeds this (the posterior mean is
     applied as it is: waiting for significance would leave a saw-tooth of errors the size of its uncertainty)."""
@@ -68,8 +68,7 @@ class FlowScaleConfig:
     """At most this relative correction at a time (the rest follows on the next windows)."""
 
     def __post_init__(self) -> None:
-        for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
-                     "max_flow_std_for_correction"):
+        for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
         if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
@@ -146,7 +145,7 @@ class FlowMapScaleFilter:
         if not c.correct_map:
             return None
         a = float(self.x[1])
-        if abs(a) < c.min_correction or math.sqrt(max(self.P[0, 0], 0.0)) > c.max_flow_std_for_correction:
+        if abs(a) < c.min_correction or self.n_baro_windows < c.min_baro_windows_for_correction:
             return None
         step = float(np.clip(-a, -c.max_step_correction, c.max_step_correction))
         return math.exp(step)

@@ -634,6 +634,9 @@ class DroneLocalizer:
             b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m)
             if self.scale_observer.n_windows > n_windows and self.scale_observer.last_window is not None:
                 self.flow_filter.observe_baro_window(*self.scale_observer.last_window)
+                b_local = self.flow_filter.proposed_correction()
+                if b_local is not None:  # about the camera: T_vis stays where it is
+                    self._rescale_local(b_local, T_vis.t, frame.t_s - c.scale.window_s)
             if b is not None:
                 self._rescale(b)
                 self.flow_filter.map_rescaled(b)

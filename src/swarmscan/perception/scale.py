@@ -36,6 +36,12 @@ class ScaleConfig:
     """Corrections smaller than this relative amount are not applied."""
     max_correction: float = 0.15
     """A window implying a larger relative scale error than this is treated as an outlier."""
+    global_corrections: bool = False
+    """Apply the accumulated correction to the whole map about the start (the model of one scale error for the
+    whole flight, from the bootstrap). False: the windows only feed the local map-scale filter
+    (:mod:`swarmscan.perception.flow_scale`), which corrects the part of the map being tracked — the scale
+    drifts, and a correction about the start moved a drone on the paper's back facade, 50 m from the start, by
+    0.6-1.4 m."""
 
 
 class BaroScaleObserver:
@@ -73,6 +79,9 @@ class BaroScaleObserver:
         info = (span / c.window_height_std_m) ** 2
         # slope of barometric against visual height, relative to the scale applied so far
         self.last_window = (sxy / sxx, c.window_height_std_m / span)
+        if not c.global_corrections:
+            self.n_windows += 1
+            return None
         self._info_err += info * (sxy / sxx - 1.0)
         self._info += info
         self.n_windows += 1
