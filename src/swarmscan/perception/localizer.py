@@ -92,11 +92,6 @@ class LocalizerConfig:
     """Re-found older landmarks needed to pull the pose back onto the older map."""
     anchor_position_std_m: float = 0.01
     """Standard deviation of a pose from re-found older landmarks, metres."""
-    anchor_keeps_rotation: bool = True
-    """The re-found older landmarks correct the position only, under the rotation already estimated for the frame
-    (tracked landmarks + IMU). A few dozen re-found points give a rotation off by up to the PnP gate (2.5 deg seen
-    on the small facade, IMU 0.1 deg), and on a nadir view every degree of tilt is a lateral error of 1.7 % of
-    the height; False takes their own (IMU-steadied) rotation."""
     height_rebase_after: int = 15
     """After this many consecutive gated-out height samples (e.g. flying over the roof edge), the height
     reference is re-based to the current estimate."""
@@ -655,7 +650,7 @@ class DroneLocalizer:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
                 if ok:
                     T_young = T_vis if T_vis is not None else T  # this keyframe's pose in the younger map
-                    R_wc = T_young.R if c.anchor_keeps_rotation else self._fused_rotation(R_wc, R_pred, 0.0)
+                    R_wc = self._fused_rotation(R_wc, R_pred, 0.0)
                     c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl],
                                                            c_w)
                     c_w = self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m, jump=True)
