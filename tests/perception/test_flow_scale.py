@@ -88,3 +88,42 @@ def test_config_validation():
         FlowScaleConfig(window_disp_std_m=0.0)
     with pytest.raises(ConfigError):
         FlowScaleConfig(map_drift_per_sqrt_m=-1.0)
+
+
+def _climb(obs, map_scale: float, rng: np.random.Generator) -> tuple[list, list]:
+    """Feed a 4 m climb at 0.5 m/s (25 Hz) seen in a map scaled by ``map_scale``; returns what ``add`` returned
+    and every window the observer handed on."""
+    returned, windows = [], []
+    for k in range(250):
+        t = k / 25.0
+        z_true = 0.5 * t
+        n = obs.n_windows
+        returned.append(obs.add(t, map_scale * z_true, z_true + 0.02 * rng.standard_normal()))
+        if obs.n_windows > n:
+            windows.append(obs.last_window)
+    return returned, windows
+
+
+def test_baro_windows_are_handed_on_one_by_one_without_global_corrections():
+    from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
+
+    rng = np.random.default_rng(0)
+    obs = BaroScaleObserver(ScaleConfig())
+    returned, windows = _climb(obs, 1.03, rng)
+    assert all(r is None for r in returned)  # the observer corrects nothing itself
+    assert len(windows) >= 3 and obs.total_correction == 1.0
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    for slope, rel_std in windows:
+        assert 0.0 < rel_std < 0.1 and abs(slope - 1.0 / 1.03) < 3 * rel_std
+        flt.observe_baro_window(slope, rel_std)
+    # the filter takes the windows as observations of the map's scale error (+3 %)
+    assert 0.01 < flt.map_scale_error < 0.05
+
+
+def test_global_corrections_still_rescale_about_the_start_when_asked():
+    from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
+
+    obs = BaroScaleObserver(ScaleConfig(global_corrections=True))
+    returned, _ = _climb(obs, 1.03, np.random.default_rng(1))
+    factors = [r for r in returned if r is not None]
+    assert factors and abs(float(np.prod(factors)) - 1.0 / 1.03) < 0.015

@@ -1,12 +1,16 @@
 """The map's metric scale, observed from the barometer whenever the drone climbs or descends.
 
 A monocular map gets its scale once, from the telemetry over the first baseline, and keeps it (the localizer
-triangulates from visual poses). The optical flow cannot correct it: its own scale error is a constant of the
-drone (a few per cent). The barometer's *changes* over a few seconds, however, are metric and unbiased — its
-drift is slow — and the snake trajectory climbs one row height H after every row (the take-off first). Over each
-window in which the visual height changes by at least ``min_climb_m`` the slope of barometric height against
-visual height is accumulated (least squares, all windows together); its value is the factor by which the map
-must be scaled about the start.
+triangulates from visual poses) — and loses it slowly as triangulation extends the map. The optical flow cannot
+correct it on its own: its scale error is a constant of the drone (a few per cent) that must first be learnt. The
+barometer's *changes* over a few seconds, however, are metric and unbiased — its drift is slow — and the snake
+trajectory climbs one row height H after every row (the take-off first). Over each window in which the visual
+height changes by at least ``min_climb_m`` the slope of barometric height against visual height is the map's
+scale error on that climb. By default each window is handed on one by one (``last_window``) to the local
+map-scale filter (:mod:`swarmscan.perception.flow_scale`), which also learns the optical flow's scale from it;
+with ``global_corrections`` the windows are accumulated here (least squares, all windows together) into one factor
+by which the whole map is scaled about the start — right for the bootstrap's error, wrong for the drift that
+follows (a drone far from the start jumps with every correction).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ScaleConfig:
-    """When and how the barometer corrects the map scale."""
+    """How climbs are cut into windows, and whether the observer itself corrects the map (globally)."""
 
     window_s: float = 3.0
     """Length of one comparison window, seconds (short enough for the barometer's drift to be negligible)."""
