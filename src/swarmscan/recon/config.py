@@ -129,8 +129,10 @@ class DenseConfig:
     """Maximum baseline / scene depth of a stereo pair."""
     max_pair_angle_deg: float = 25.0
     """Maximum angle between the optical axes of a stereo pair."""
-    pairs_per_image: int = 2
-    """Stereo partners per reference image."""
+    pairs_per_image: int = 3
+    """Stereo partners per reference image. 3 rather than 2 on the paper scenario: completeness at 5 cm after one
+    similarity +2-4 points per face (front 63 -> 66 %, back 71 -> 73 %, roof 80 -> 84 %) for 1.33x the dense
+    stage's CPU (89 -> 118 s)."""
     voxel_m: float | None = None
     """Fusion voxel size, metres; None: 1.5 x the median pixel footprint."""
     min_views: int = 2
