@@ -56,11 +56,15 @@ def _drifted(truth: np.ndarray, path_m: np.ndarray, rng) -> np.ndarray:
     return truth + [0.1, -0.25, 0.05] + drift + rng.normal(0, 0.05, truth.shape)
 
 
-def test_drifting_priors_place_the_model_by_their_certain_part():
+def _flight_with_priors(seed: int):
+    """True centres, the distance flown, the flight's drifted estimates and the deviations it reports."""
     truth, path = _flight()
-    rng = np.random.default_rng(1)
-    priors = _drifted(truth, path, rng)
-    stds = np.sqrt(0.3 ** 2 + (0.004 * path) ** 2)  # what the localizer reports
+    priors = _drifted(truth, path, np.random.default_rng(seed))
+    return truth, path, priors, np.sqrt(0.3 ** 2 + (0.004 * path) ** 2)  # what the localizer reports
+
+
+def test_drifting_priors_place_the_model_by_their_certain_part():
+    truth, path, priors, stds = _flight_with_priors(1)
     sim = pycolmap.Sim3d(0.6, pycolmap.Rotation3d(np.array([0.1, 0.3, -0.2, 0.93]) / np.linalg.norm(
         [0.1, 0.3, -0.2, 0.93])), np.array([3.0, -1.0, 7.0]))
     weighted = _model(truth, sim)
@@ -80,10 +84,7 @@ def test_drifting_priors_place_the_model_by_their_certain_part():
 
 
 def test_a_model_folded_in_two_is_rejected_even_with_loose_priors():
-    truth, path = _flight()
-    rng = np.random.default_rng(2)
-    priors = _drifted(truth, path, rng)
-    stds = np.sqrt(0.3 ** 2 + (0.004 * path) ** 2)
+    truth, path, priors, stds = _flight_with_priors(2)
     broken = truth.copy()
     # the second half registered 8 m off along the wall (a repeated window bay) and turned
     half = len(truth) // 2
@@ -98,10 +99,7 @@ def test_a_model_folded_in_two_is_rejected_even_with_loose_priors():
 def test_models_are_counted_by_the_images_that_agree_with_the_flight():
     from swarmscan.recon.sfm import _kept_models
 
-    truth, path = _flight()
-    rng = np.random.default_rng(3)
-    priors = _drifted(truth, path, rng)
-    stds = np.sqrt(0.3 ** 2 + (0.004 * path) ** 2)
+    truth, path, priors, stds = _flight_with_priors(3)
     broken = truth.copy()
     broken[20:] = broken[20:][::-1]  # the second half registered in reverse order: a wrong model
     sound_ids = np.arange(25)
