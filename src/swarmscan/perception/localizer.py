@@ -467,19 +467,27 @@ class DroneLocalizer:
             return self._learn_flow_scale_and_height(c_world, may_rescale=not jump)
         return c_world
 
-    def _rescale(self, b: float) -> None:
-        """Scale everything metric the localizer holds by ``b`` about the start position."""
-        p0 = self._p_start
-        n = self.landmarks.n
-        self.landmarks.xyz[:n] = p0 + b * (self.landmarks.xyz[:n] - p0)
-        self.kf.x[:3] = p0 + b * (self.kf.x[:3] - p0)
+    def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool) -> None:
+        """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
+        the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
+        and flow windows in progress are restarted (they straddle the change)."""
+        lm = self.landmarks
+        n = lm.n
+        lm.xyz[:n][landmarks] = pivot + b * (lm.xyz[:n][landmarks] - pivot)
+        self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
+        if velocity:
+            self.kf.x[3:] *= b
         if self._kf_pose is not None:
-            self._kf_pose = Pose(self._kf_pose.R, p0 + b * (self._kf_pose.t - p0))
+            self._kf_pose = Pose(self._kf_pose.R, pivot + b * (self._kf_pose.t - pivot))
         if self._boot is not None:
-            self._boot = (Pose(self._boot[0].R, p0 + b * (self._boot[0].t - p0)), self._boot[1])
+            self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
         self._scale_hist = []
         self._last_pnp_c = None
-        self.scale_observer.rescale_buffer(b, float(p0[2]))
+        self.scale_observer.rescale_buffer(b, float(pivot[2]))
+
+    def _rescale(self, b: float) -> None:
+        """Scale everything metric the localizer holds by ``b`` about the start position."""
+        self._scale_about(b, self._p_start, np.ones(self.landmarks.n, bool), velocity=False)
 
     def _rescale_local(self, b: float, pivot: np.ndarray, t_since_s: float) -> None:
         """Scale the part of the map being tracked by ``b`` about ``pivot`` (a camera centre ``t_since_s`` ago).
@@ -495,16 +503,7 @@ class DroneLocalizer:
         tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
         sel[tracked[tracked < n]] = True
         sel |= lm.created_s[:n] >= t_since_s
-        lm.xyz[:n][sel] = pivot + b * (lm.xyz[:n][sel] - pivot)
-        self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
-        self.kf.x[3:] *= b
-        if self._kf_pose is not None:
-            self._kf_pose = Pose(self._kf_pose.R, pivot + b * (self._kf_pose.t - pivot))
-        if self._boot is not None:
-            self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
-        self._scale_hist = []
-        self._last_pnp_c = None
-        self.scale_observer.rescale_buffer(b, float(pivot[2]))
+        self._scale_about(b, pivot, sel, velocity=True)
         self.flow_filter.map_rescaled(b)
         self.flow_filter.total_correction *= b
         logger.debug("tracked map rescaled by %.4f from the flow (%d landmarks; flow scale %.4f)", b,
