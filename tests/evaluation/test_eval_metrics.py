@@ -51,6 +51,13 @@ def test_offset_front_facade_only(building):
     front_share = 10 * 5 / (2 * 10 * 5 + 2 * 6 * 5 + 10 * 6)
     assert m["completeness_5cm"] == pytest.approx(front_share * 4.92 / 5, abs=0.03)
     assert m["completeness_2cm"] < 0.01
+    by_face = m["completeness_by_face"]
+    assert by_face["front (-y)"]["5cm"] == pytest.approx(4.92 / 5, abs=0.02)  # all of the front but its base
+    assert by_face["front (-y)"]["2cm"] < 0.01
+    assert by_face["back (+y)"]["10cm"] == 0.0
+    for face in ("left (-x)", "right (+x)", "roof (+z)"):  # only their strip along the front edge
+        assert by_face[face]["10cm"] < 0.03
+    assert sum(f["samples"] for f in by_face.values()) == 50000
 
 
 def test_points_outside_the_building_are_not_judged(building):

@@ -145,7 +145,7 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
     rng = np.random.default_rng(cfg.seed)
     sub = pts if len(pts) <= cfg.max_points else pts[rng.choice(len(pts), cfg.max_points, replace=False)]
     _, dist, _ = trimesh.proximity.closest_point(mesh, sub)
-    samples = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed)
+    samples, faces = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed, return_faces=True)
     # Bounded search: samples far from every point (unseen facades) would otherwise make the query crawl.
     d_s, _ = cKDTree(pts).query(samples, k=1, distance_upper_bound=1.01 * max(cfg.taus_m))
     out = {"num_points": int(len(pts)), "accuracy_median_m": float(np.median(dist)),
@@ -163,6 +163,24 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
             out[f"completeness_seen_{cm}"] = float(np.mean(d_s[seen] <= tau)) if seen.any() else float("nan")
     if seen is not None:
         out["seen_fraction"] = float(np.mean(seen))
+    out["completeness_by_face"] = _completeness_by_face(d_s, np.asarray(mesh.face_normals)[faces], cfg.taus_m)
+    return out
+
+
+def _completeness_by_face(d_s: np.ndarray, normals: np.ndarray, taus_m) -> dict:
+    """Completeness per building face (``coverage.FACES``, by the sample's normal; balcony sides and window
+    reveals count with the face they point like; 'other' for slanted surfaces), where the misses are."""
+    from swarmscan.evaluation.coverage import FACES
+
+    names = list(FACES)
+    dots = normals @ np.array([FACES[n][0] for n in names]).T
+    label = np.where(dots.max(axis=1) > 0.7, np.argmax(dots, axis=1), -1)
+    out = {}
+    for k, name in [(k, n) for k, n in enumerate(names)] + [(-1, "other")]:
+        m = label == k
+        if m.any():
+            out[name] = {"samples": int(m.sum()),
+                         **{f"{round(t * 100):d}cm": float(np.mean(d_s[m] <= t)) for t in taus_m}}
     return out
 
 
