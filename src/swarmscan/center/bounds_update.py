@@ -26,13 +26,16 @@ class TrimmedPath:
     segments: list[str]
     capture: np.ndarray
     removed: int
+    plan_t_s: np.ndarray | None = None
+    """The kept waypoints' planned arrival times, seconds (None when none were given)."""
 
 
 def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
               capture: np.ndarray, start: int, x_min: float | None = None, x_max: float | None = None,
               roof_z: float | None = None, row_step_m: float = 1.0, distance_m: float = 5.0,
               min_spacing_m: float = 0.05, wall_view: np.ndarray | None = None,
-              rough_x_min: float | None = None, rough_x_max: float | None = None) -> TrimmedPath:
+              rough_x_min: float | None = None, rough_x_max: float | None = None,
+              plan_t_s: np.ndarray | None = None) -> TrimmedPath:
     """Clip the waypoints from index ``start`` on to the detected building extent.
 
     * ``x_min`` / ``x_max``: detected vertical borders; front, back and roof waypoints are clipped to them;
@@ -44,6 +47,8 @@ def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray,
       look straight at the wall (``wall_view`` (N,) bool; None: none known) are row points that may be dropped;
       their legs round the building's corners and the corner views are lowered to ``roof_z`` instead.
     Consecutive waypoints that end up closer than ``min_spacing_m`` merge (keeping any capture flag).
+    ``plan_t_s``: the waypoints' planned times; the kept ones keep theirs, so a drone that skips part of its
+    plan is ahead of the timetable by the time it skipped.
     """
     P = np.asarray(positions, float).copy()
     keep = np.ones(len(P), bool)
@@ -73,17 +78,20 @@ def trim_path(positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray,
                 P[i, 2] = min(P[i, 2], roof_z + distance_m)
     out_idx: list[int] = []
     cap = np.asarray(capture, bool).copy()
+    t = None if plan_t_s is None else np.asarray(plan_t_s, float).copy()
     for i in range(len(P)):
         if not keep[i]:
             continue
         if out_idx and i >= start and np.linalg.norm(P[i] - P[out_idx[-1]]) < min_spacing_m \
                 and segments[i] == segments[out_idx[-1]]:
             cap[out_idx[-1]] |= cap[i]
+            if t is not None:  # reaching the merged point is reaching both: the later planned time
+                t[out_idx[-1]] = t[i]
             continue
         out_idx.append(i)
     idx = np.asarray(out_idx, int)
     return TrimmedPath(P[idx], np.asarray(yaw_rad)[idx], np.asarray(pitch_rad)[idx], [segments[i] for i in idx],
-                       cap[idx], len(P) - len(idx))
+                       cap[idx], len(P) - len(idx), None if t is None else t[idx])
 
 
 def path_length_m(positions: np.ndarray) -> float:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmscan.center.schedule import plan_progress_s
 from swarmscan.geometry import wrap_angle
 from swarmscan.planning.mission import FACADE_YAW_DEG
 
@@ -70,8 +71,15 @@ class WaypointFollower:
     """Follows a list of waypoints (positions (N, 3), yaw and pitch in radians, segment names)."""
 
     def __init__(self, positions: np.ndarray, yaw_rad: np.ndarray, pitch_rad: np.ndarray, segments: list[str],
-                 capture: np.ndarray, config: FollowerConfig, yaw_offset_rad: float = 0.0):
+                 capture: np.ndarray, config: FollowerConfig, yaw_offset_rad: float = 0.0,
+                 plan_t_s: np.ndarray | None = None):
         self.positions = np.asarray(positions, float).copy()
+        if plan_t_s is None:  # no timetable given: the path flown at the cruise speed
+            steps = np.linalg.norm(np.diff(self.positions, axis=0), axis=1) if len(self.positions) > 1 else []
+            plan_t_s = np.concatenate([[0.0], np.cumsum(steps)]) / max(config.speed_mps, 1e-9)
+        self.plan_t_s = np.asarray(plan_t_s, float).copy()
+        """Planned arrival time of each waypoint, seconds since the mission start (the schedule keeper's
+        measure of progress; trimming the path drops waypoints with their times)."""
         self.yaw_rad = np.asarray(yaw_rad, float)
         self.pitch_rad = np.asarray(pitch_rad, float)
         self.segments = list(segments)
@@ -96,6 +104,10 @@ class WaypointFollower:
     def distance_offset_m(self) -> float:
         """The distance-keeping shift of the current facade's targets along the view, metres (0 elsewhere)."""
         return self._offset_m.get(self.segment, 0.0)
+
+    def progress_s(self, p_world_est: np.ndarray) -> float:
+        """How far through the plan the drone at ``p_world_est`` is, in plan time, seconds."""
+        return plan_progress_s(self.plan_t_s, self.positions, self.index, p_world_est)
 
     def keeps_distance(self, i: int | None = None) -> bool:
         """Whether waypoint ``i`` (default: the current one) is on a wall (front, back, left, right) and looks

@@ -16,7 +16,7 @@ import asyncio
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -25,6 +25,7 @@ from swarmscan.center.bounds_update import path_length_m, trim_path
 from swarmscan.center.controller import FollowerConfig, WaypointFollower
 from swarmscan.center.events import EventLog
 from swarmscan.center.safety import SafetyConfig, SafetyMonitor
+from swarmscan.center.schedule import ScheduleConfig, ScheduleKeeper
 from swarmscan.center.store import FrameStore
 from swarmscan.drones.interface import Drone
 from swarmscan.drones.messages import CameraFrame, Telemetry
@@ -48,7 +49,9 @@ class CenterConfig:
     follower: FollowerConfig = field(default_factory=FollowerConfig)
     """Waypoint following (speed is overridden by the mission's speed)."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    """Separation, geofence and battery limits."""
+    """Separation, geofence and battery limits (the separation limit is the mission's when it states one)."""
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    """Neighbouring drones keep to the plan's common timetable (the plan's separation is in time)."""
     keep_distance: bool = True
     """Keep the distance D to the wall from the online map (uneven walls)."""
     detect_edges: bool = True
@@ -84,6 +87,10 @@ class DroneLog:
     finished: bool = False
     returned_early: str = ""
     vo_time_s: float = 0.0
+    held_s: float = 0.0
+    """Mission time spent hovering because another drone was too close (estimated, with the margin), s."""
+    waited_s: float = 0.0
+    """Mission time spent hovering to let a neighbour catch up with the timetable, s."""
 
     @property
     def positions_est(self) -> np.ndarray:
@@ -96,6 +103,8 @@ class MissionResult:
     events: EventLog
     wall_time_s: float
     mission_time_s: float
+    separation_limit_m: float = float("nan")
+    """The smallest distance between drones the center was told to keep, metres."""
 
 
 class DronePilot:
@@ -116,7 +125,8 @@ class DronePilot:
         cfg = runner.config
         self.follower = WaypointFollower(self.positions, self.yaw, self.pitch, self.segments, self.capture,
                                          FollowerConfig(**{**cfg.follower.__dict__, "speed_mps": runner.speed_mps}),
-                                         yaw_offset_rad=np.radians(runner.yaw_offset_deg))
+                                         yaw_offset_rad=np.radians(runner.yaw_offset_deg),
+                                         plan_t_s=np.array([w.t for w in wps], float))
         self.log = DroneLog(plan.id, captures_planned=int(self.capture.sum()),
                             planned_length_m=path_length_m(self.positions))
         self.battery_frac: float | None = None
@@ -127,6 +137,10 @@ class DronePilot:
         self.trimmed_roof = False
         self.returning = False
         self.latest = None
+        self._pause: str = ""
+        """What the drone is hovering for now (``safety_hold``, ``schedule_wait``; empty while it flies)."""
+        self._pause_since_s = 0.0
+        self._last_t_s: float | None = None
         self.roof_z_m = runner.rough_roof_z_m
         """The roof line as far as this drone knows: the rough bound until the roof line is detected, metres."""
 
@@ -171,6 +185,7 @@ class DronePilot:
                     break
         finally:
             self.runner.safety.retire(self.drone_id)
+            self.runner.schedule.retire(self.drone_id)
             await self.drone.land()
             await self.drone.close()
         self.log.finished = self.follower.done
@@ -188,7 +203,10 @@ class DronePilot:
         body_yaw = self.follower.yaw_rad[min(self.follower.index, len(self.follower.yaw_rad) - 1)] \
             if abs(np.cos(_pitch)) < 0.2 else yaw  # nadir view: heading is ill-defined, use the plan's
         safety = self.runner.safety
-        safety.update_position(self.drone_id, p)
+        progress_s = self.follower.progress_s(p)
+        pos_std_m = float(getattr(self.latest, "pos_std_m", np.nan))
+        safety.update_position(self.drone_id, p, pos_std_m=pos_std_m, progress_s=progress_s)
+        self.runner.schedule.update(self.drone_id, progress_s)
         if cfg.keep_distance and self.follower.keeps_distance():
             d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m,
                                           wall_segment=self.follower.segment)
@@ -201,6 +219,7 @@ class DronePilot:
         decision = safety.judge(self.drone_id, self.battery_frac, self.returning)
         if decision.action == "return":
             self.returning = True
+            self.runner.schedule.retire(self.drone_id)  # off the timetable: nobody waits for it, it waits for none
             self.log.returned_early = decision.reason
             ev.emit(frame.t_s, self.drone_id, "battery_return", f"returning to start: {decision.reason}")
             self.follower.jump_to_segment("return")
@@ -215,7 +234,7 @@ class DronePilot:
         store = self.pending_captures > 0 or (cfg.store_every_n_frames and frame.seq % cfg.store_every_n_frames == 0)
         if store:
             seg = self.follower.segments[min(max(self.follower.index - 1, 0), len(self.follower.segments) - 1)]
-            self.runner.store_frame(frame, T, seg, pos_std_m=float(getattr(self.latest, "pos_std_m", np.nan)))
+            self.runner.store_frame(frame, T, seg, pos_std_m=pos_std_m)
             self.log.frames_stored += 1
             if self.pending_captures:
                 self.log.captures_taken += self.pending_captures
@@ -223,13 +242,34 @@ class DronePilot:
         if cmd.done:
             await self.drone.send_velocity_flu(np.zeros(3), 0.0)
             return True
+        pause, reason = "", ""
         if decision.action in ("hold", "geofence"):
-            ev.emit(frame.t_s, self.drone_id, f"safety_{decision.action}", f"holding: {decision.reason}")
+            pause, reason = f"safety_{decision.action}", f"holding: {decision.reason}"
+        elif not self.returning and (lead := self.runner.schedule.wait_for(self.drone_id)) is not None:
+            pause, reason = "schedule_wait", f"waiting: {lead[1]:.1f} s ahead of {lead[0]} on the timetable"
+        self._account_pause(frame.t_s, pause, reason)
+        if pause:
             await self.drone.send_velocity_flu(np.zeros(3), 0.0)
             return False
         await self.drone.set_gimbal_pitch(cmd.gimbal_pitch_rad)
         await self.drone.send_velocity_flu(cmd.v_flu_mps, cmd.yaw_rate_radps)
         return False
+
+    def _account_pause(self, t_s: float, pause: str, reason: str) -> None:
+        """Count the time spent hovering and log each pause once, when it starts and when it ends."""
+        dt = 0.0 if self._last_t_s is None else max(t_s - self._last_t_s, 0.0)
+        self._last_t_s = t_s
+        if self._pause == "schedule_wait":
+            self.log.waited_s += dt
+        elif self._pause:
+            self.log.held_s += dt
+        if pause == self._pause:
+            return
+        if self._pause:
+            log.info("%s: %s over after %.1f s", self.drone_id, self._pause, t_s - self._pause_since_s)
+        if pause:
+            self.runner.events.emit(t_s, self.drone_id, pause, reason)
+        self._pause, self._pause_since_s = pause, t_s
 
     def _over_landing_point(self, p_world_est: np.ndarray) -> bool:
         """On the final descent, above the landing point on the ground: the autopilot's own landing takes
@@ -294,10 +334,11 @@ class DronePilot:
                        x_min=x_min, x_max=x_max, roof_z=roof_z, row_step_m=self.runner.row_step_m,
                        distance_m=self.runner.distance_m, wall_view=wall_view,
                        rough_x_min=float(self.runner.rough_bounds.min[0]),
-                       rough_x_max=float(self.runner.rough_bounds.max[0]))
+                       rough_x_max=float(self.runner.rough_bounds.max[0]), plan_t_s=f.plan_t_s)
         kept_before = f.index  # waypoints before the current index are untouched by trim_path
         f.positions, f.yaw_rad, f.pitch_rad, f.segments, f.capture = (tp.positions, tp.yaw_rad, tp.pitch_rad,
                                                                       tp.segments, tp.capture)
+        f.plan_t_s = tp.plan_t_s
         f.index = min(kept_before, len(f.positions) - 1)
         after = path_length_m(f.positions[f.index:])
         self.log.captures_planned -= int(self.capture.sum() - f.capture.sum())
@@ -339,7 +380,13 @@ class MissionRunner:
         """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
         corner the view holds only background, which must not read as a far wall."""
         volumes = {p.id: _flight_volume(p, mission.building, self.distance_m) for p in mission.drones}
-        self.safety = SafetyMonitor(volumes, self.config.safety, [p.id for p in mission.drones])
+        safety_cfg = self.config.safety
+        mission_sep = _param(params, "min_separation_m", None)
+        if mission_sep is not None:  # the limit the plan was deconflicted for
+            safety_cfg = replace(safety_cfg, min_separation_m=float(mission_sep))
+        self.safety = SafetyMonitor(volumes, safety_cfg, [p.id for p in mission.drones])
+        self.schedule = ScheduleKeeper({p.id: getattr(p, "airspace", p.subarea) for p in mission.drones},
+                                       self.config.schedule)
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
     # --- shared perception helpers (the online map is one for all drones) ---
@@ -437,7 +484,8 @@ class MissionRunner:
         mission_t = max((lg.t_s[-1] for lg in logs if lg.t_s), default=0.0)
         self.events.emit(mission_t, "", "mission_end", f"all drones landed after {mission_t:.1f} s "
                          f"(wall {wall:.1f} s, real-time factor {mission_t / max(wall, 1e-9):.2f})")
-        return MissionResult({lg.drone_id: lg for lg in logs}, self.events, wall, mission_t)
+        return MissionResult({lg.drone_id: lg for lg in logs}, self.events, wall, mission_t,
+                             self.safety.cfg.min_separation_m)
 
 
 def _timed_update(localizer: Localizer, frame: CameraFrame, telemetry: list[Telemetry]):

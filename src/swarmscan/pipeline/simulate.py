@@ -63,6 +63,10 @@ class FlightSummary:
     """MAE after shifting the estimate so it starts at the true start (the placement error removed: drift)."""
     max_from_start_m: float = float("nan")
     """Max error, likewise."""
+    held_s: float = 0.0
+    """Time hovering because another drone was too close by the estimates (with the uncertainty margin), s."""
+    waited_s: float = 0.0
+    """Time hovering for a neighbour to catch up with the plan's timetable, s."""
 
 
 def plan_for_scenario(scenario, building_box):
@@ -162,10 +166,11 @@ def _write_flight_outputs(run: RunFolder, mission, result: MissionResult, fleet)
             plan.id, err["mae_m"], err["std_m"], err["max_m"], err["ate_rmse_m"], truth.path_length_m(plan.id),
             plan.path_length_m, lg.t_s[-1] - lg.t_s[0] if lg.t_s else 0.0, lg.frames_seen, lg.frames_stored,
             lg.captures_taken, lg.captures_planned, lg.finished, lg.frames_seen / max(lg.vo_time_s, 1e-9),
-            err_origin["mae_m"], err_origin["max_m"]))
+            err_origin["mae_m"], err_origin["max_m"], lg.held_s, lg.waited_s))
     flight = {
         "drones": {s.drone_id: asdict(s) for s in summaries},
         "min_true_separation_m": float(truth.min_separation_m()),
+        "separation_limit_m": float(result.separation_limit_m),
         "min_true_building_distance_m": float(truth.min_building_distance_m()),
         "collisions": [str(e) for e in truth.collisions()],
         "mission_time_s": result.mission_time_s,
@@ -196,11 +201,15 @@ def table1(flight: dict) -> str:
         ("Images stored", [str(ds[d]["images_stored"]) for d in ids]),
         ("Captures taken / planned", [f"{ds[d]['captures_taken']}/{ds[d]['captures_planned']}" for d in ids]),
         ("Finished the plan", ["yes" if ds[d]["finished"] else "NO" for d in ids]),
+        ("Hovered for separation / timetable, s",
+         [f"{ds[d].get('held_s', 0.0):.1f} / {ds[d].get('waited_s', 0.0):.1f}" for d in ids]),
     ]
     w0 = max(len(r[0]) for r in rows)
     w = max(14, *(len(c) for r in rows for c in r[1]))
     lines = [" " * w0 + "  " + "  ".join(f"{d:>{w}}" for d in ids)]
     lines += [f"{name:<{w0}}  " + "  ".join(f"{c:>{w}}" for c in cells) for name, cells in rows]
-    lines.append(f"Minimum true separation between drones: {flight['min_true_separation_m']:.2f} m; "
+    limit = flight.get("separation_limit_m")
+    lines.append(f"Minimum true separation between drones: {flight['min_true_separation_m']:.2f} m"
+                 + (f" (limit {limit:.2f} m)" if limit is not None else "") + "; "
                  f"collisions: {len(flight['collisions'])}; real-time factor {flight['real_time_factor']:.2f}")
     return "\n".join(lines)
