@@ -33,8 +33,12 @@ def test_a_drone_ahead_of_its_neighbour_waits_and_the_one_behind_never_does():
     k.update("c", 10.0)  # far away: not a neighbour, never waited for
     assert k.wait_for("a") == ("b", 20.0)
     assert k.wait_for("b") is None
-    k.update("b", 95.0)
-    assert k.wait_for("a") is None  # within the allowed lead
+    k.update("b", 94.0)
+    assert k.wait_for("a") == ("b", 6.0)  # waiting: it goes on only once the lead is down to 4 s
+    k.update("b", 96.5)
+    assert k.wait_for("a") is None
+    k.update("b", 93.0)
+    assert k.wait_for("a") is None  # flying again: it may lead by up to 8 s
     k.update("b", 50.0)
     k.retire("b")  # landed (or returning): it no longer sets the pace
     assert k.wait_for("a") is None

@@ -7,7 +7,7 @@ or roof line, or that flies faster than planned, gets ahead of its neighbour, an
 drones scan the shared border at once (measured on the paper's scenario: 1.13 m apart on the roof while the
 estimates said 3.57 m). The keeper measures each drone's progress in *plan time* (the planned arrival time
 interpolated along the current leg) and makes a drone more than ``max_lead_s`` ahead of an active
-neighbour wait, hovering, until the neighbour catches up.
+neighbour wait, hovering, until the neighbour has caught up to within ``resume_lead_s``.
 
 The drone furthest behind never waits (it has no neighbour behind it), so the rule cannot deadlock; the
 safety monitor uses the same progress to decide which of two drones too close to each other yields.
@@ -31,6 +31,9 @@ class ScheduleConfig:
     max_lead_s: float = 8.0
     """A drone this far ahead of an active neighbour in plan time waits, seconds (at the paper's 1 m/s, a lead
     of 8 s eats 8 m of the plan's separation)."""
+    resume_lead_s: float = 4.0
+    """A waiting drone goes on once its lead is down to this, seconds: without the hysteresis it would stop and
+    go at every frame (jerky images, an event per frame)."""
     neighbour_distance_m: float = 10.0
     """Drones whose airspaces come closer than this are neighbours, metres (adjacent sub-areas are the gap G
     apart; the next-but-one are a whole sub-area away and need no common timetable)."""
@@ -79,6 +82,7 @@ class ScheduleKeeper:
         self.neighbours = neighbours(airspaces, config.neighbour_distance_m)
         self.progress_s: dict[str, float] = {}
         self.active: set[str] = set(airspaces)
+        self.waiting: set[str] = set()
 
     def update(self, drone_id: str, progress_s: float) -> None:
         self.progress_s[drone_id] = float(progress_s)
@@ -86,17 +90,23 @@ class ScheduleKeeper:
     def retire(self, drone_id: str) -> None:
         """A drone that has landed, or left the plan (returning on low battery), no longer sets the pace."""
         self.active.discard(drone_id)
+        self.waiting.discard(drone_id)
 
     def wait_for(self, drone_id: str) -> tuple[str, float] | None:
         """The neighbour ``drone_id`` must wait for and by how much it leads it (s), or None to go on."""
         if not self.cfg.enabled or drone_id not in self.progress_s or drone_id not in self.active:
             return None
         mine = self.progress_s[drone_id]
+        limit = self.cfg.resume_lead_s if drone_id in self.waiting else self.cfg.max_lead_s
         worst: tuple[str, float] | None = None
         for other in self.neighbours.get(drone_id, ()):
             if other not in self.active or other not in self.progress_s:
                 continue
             lead = mine - self.progress_s[other]
-            if lead > self.cfg.max_lead_s and (worst is None or lead > worst[1]):
+            if lead > limit and (worst is None or lead > worst[1]):
                 worst = (other, lead)
+        if worst is None:
+            self.waiting.discard(drone_id)
+        else:
+            self.waiting.add(drone_id)
         return worst

@@ -6,6 +6,8 @@
 * accuracy: distances from reconstructed points to the true mesh (median, 90th percentile);
 * completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces and ground
   excluded) that has a reconstructed point within tau; precision at tau and the F-score;
+* the same for the trimmed mesh (``model.ply``, what a user gets), judged by area-uniform samples of its
+  surface: stereo leaves holes where a facade has no texture (glass), the mesh closes the small ones;
 * completeness_seen at tau: the same, restricted to the true surface that at least ``min_seen_views``
   registered cameras saw (true poses, occlusion by the true mesh): what stereo could have reconstructed at
   all. It tells the dense algorithm's losses apart from a flight plan that never looked at a facade; the
@@ -58,6 +60,10 @@ class ReconEvalConfig:
     """Also align the model to the truth (similarity from camera centres) before measuring the points."""
     seed: int = 0
     """Random seed of the subsampling."""
+    mesh_sample_spacing_m: float = 0.01
+    """The reconstructed mesh is judged by samples of its surface about this far apart, metres."""
+    max_mesh_samples: int = 3_000_000
+    """At most this many samples of the reconstructed mesh (a coarser spacing beyond)."""
     extra: dict = field(default_factory=dict)
     """Free-form notes copied into the result."""
 
@@ -104,6 +110,21 @@ def seen_samples(mesh, cfg: ReconEvalConfig, poses: list[Pose], intrinsics) -> n
     samples, faces = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed, return_faces=True)
     counts = view_counts(mesh, samples, np.asarray(mesh.face_normals)[faces], poses, intrinsics)
     return counts >= cfg.min_seen_views
+
+
+def mesh_surface_samples(path: Path, box: Box3, cfg: ReconEvalConfig, margin_m: float = 4.0) -> np.ndarray:
+    """Area-uniform samples (N, 3) of a reconstructed mesh's faces near the building (``box`` grown by
+    ``margin_m``, as the mesh may be misplaced by the flight's drift; the metrics crop again once placed)."""
+    import trimesh
+
+    m = trimesh.load(Path(path), process=False, force="mesh")
+    if not len(m.faces):
+        return np.zeros((0, 3))
+    centres = np.asarray(m.triangles_center)
+    near = box.contains(centres, margin_m)
+    area = float(np.asarray(m.area_faces)[near].sum())
+    n = int(min(cfg.max_mesh_samples, max(1.0, area / cfg.mesh_sample_spacing_m ** 2)))
+    return sample_surface(m, near, n, cfg.seed) if near.any() else np.zeros((0, 3))
 
 
 def building_box_of(rf: RunFolder, mesh) -> Box3:
@@ -300,4 +321,10 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
             per_model = _align_per_model(pts, paths.out.dense / "summary.json", model_sim3, T_align)
             if per_model is not None:
                 result[f"{label}_aligned_per_model"] = point_cloud_metrics(per_model, mesh, cfg, box, seen)
+    if paths.out.model_ply.exists():
+        pts = mesh_surface_samples(paths.out.model_ply, box, cfg)
+        if len(pts):
+            result["mesh"] = point_cloud_metrics(pts, mesh, cfg, box, seen)
+            if cfg.align and T_align is not None:
+                result["mesh_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen)
     return result

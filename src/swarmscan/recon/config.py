@@ -113,6 +113,15 @@ class MappingConfig:
     merge: MergeConfig = field(default_factory=MergeConfig)
     """Merging of models that share images, before their alignment to the priors (part of the stage's
     settings, so a change reruns mapping)."""
+    final_ba: bool = True
+    """Run one more bundle adjustment of each kept model to convergence (see ``recon/bundle.py``: the mapper's
+    stop early and leave the model bent; paper scenario cameras 2.2 -> 1.5 cm for 122 s on one thread)."""
+    final_ba_max_iterations: int = 300
+    """Iteration cap of that adjustment."""
+    final_ba_function_tolerance: float = 1e-9
+    """Relative cost change at which it counts as converged (Ceres' default is 1e-6)."""
+    final_ba_loss_scale_px: float = 1.0
+    """Scale of its Cauchy loss on reprojections, pixels (0: squared loss)."""
 
 
 @dataclass

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from swarmscan.errors import ReconstructionError
+from swarmscan.recon.bundle import bundle_adjust
 from swarmscan.recon.config import MergeConfig
 
 log = logging.getLogger(__name__)
@@ -310,38 +311,6 @@ def merge_into(tgt, src, sim, point_merge_dist: float):
                 pid = merged.merge_points3D(pid, e)
                 n_fused += 1
     return merged, n_fused
-
-
-def bundle_adjust(rec, pose_priors: list, refine_intrinsics: bool, num_threads: int, loss_scale_px: float) -> None:
-    """Bundle adjustment of a merged model, with the position priors when there are any (they keep its scale and
-    place, as in incremental mapping; the seam between the parts is closed by the reprojections).
-
-    The reprojections get a Cauchy loss: a fused point of a wrong match, or the few bad observations a model
-    brings along, would otherwise bend the cameras near them (on demo2 one camera stayed 14 cm off with a
-    squared loss, 2.7 cm with Cauchy at 1 px)."""
-    import pycolmap
-
-    opts = pycolmap.BundleAdjustmentOptions()
-    if loss_scale_px > 0:
-        opts.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
-        opts.ceres.loss_function_scale = loss_scale_px
-    opts.refine_focal_length = refine_intrinsics
-    opts.refine_extra_params = refine_intrinsics
-    opts.refine_principal_point = False
-    opts.ceres.solver_options.num_threads = num_threads
-    config = pycolmap.BundleAdjustmentConfig()
-    for iid in rec.reg_image_ids():
-        config.add_image(iid)
-    data_ids = {im.data_id for im in rec.images.values() if im.has_pose}
-    priors = [p for p in pose_priors if p.corr_data_id in data_ids]
-    if len(priors) >= 3:
-        prior_opts = pycolmap.PosePriorBundleAdjustmentOptions()
-        ba = pycolmap.create_pose_prior_bundle_adjuster(opts, prior_opts, config, priors, rec)
-    else:
-        config.fix_gauge(pycolmap.BundleAdjustmentGauge.THREE_POINTS)
-        ba = pycolmap.create_default_bundle_adjuster(opts, config, rec)
-    ba.solve()
-    rec.update_point_3d_errors()
 
 
 def _prior_residual(rec, pose_priors: list) -> float:

@@ -18,6 +18,7 @@ import numpy as np
 
 from swarmscan.errors import DependencyMissingError, ReconstructionError
 from swarmscan.geometry import Box3, Pose, umeyama
+from swarmscan.recon.bundle import bundle_adjust
 from swarmscan.recon.config import ReconConfig
 from swarmscan.recon.inputs import ImageSet
 
@@ -392,6 +393,8 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
         if frac < cfg.mapping.min_registered_fraction:
             raise ReconstructionError(f"mapping: only {best_n} of {n} images registered ({frac:.0%}); the images do "
                                       f"not overlap enough")
+        if cfg.mapping.final_ba:
+            _final_bundle_adjustment(best, images, cfg, use_priors)
         staged = []
         for k, rec in enumerate(best):
             d = tmp / f"kept_{k}"
@@ -410,6 +413,18 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
         return res
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _final_bundle_adjustment(models: list, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> None:
+    """Each kept model adjusted to convergence (``recon/bundle.py`` says why), then placed again by its
+    similarity to the priors: the adjustment holds three points' gauge, not the mission frame."""
+    m = cfg.mapping
+    for rec in models:
+        bundle_adjust(rec, [], refine_intrinsics(images, cfg), cfg.num_threads, m.final_ba_loss_scale_px,
+                      m.final_ba_max_iterations, m.final_ba_function_tolerance)
+        if use_priors and not align_to_priors(rec, images, cfg):
+            log.warning("mapping: after the final adjustment a model of %d images no longer aligns to its priors",
+                        rec.num_reg_images())
 
 
 def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
