@@ -117,3 +117,19 @@ def test_per_model_alignment_moves_each_model_by_its_own_similarity(tmp_path):
     (tmp_path / "old.json").write_text(json.dumps({"fused_points": 5}))
     assert _align_per_model(pts, tmp_path / "old.json", sims, sims["0"]) is None  # no per-model record
     assert _align_per_model(pts, tmp_path / "summary.json", {"0": sims["0"]}, sims["0"]) is None  # one model
+
+
+def test_a_mesh_is_judged_by_samples_of_its_surface_near_the_building(building, tmp_path):
+    from swarmscan.evaluation.recon_metrics import mesh_surface_samples
+
+    mesh, box = building
+    far = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    far.apply_translation([40.0, 40.0, 0.5])  # a neighbour far off: no samples wasted on it
+    path = tmp_path / "model.ply"
+    trimesh.util.concatenate([mesh, far]).export(path)
+    cfg = ReconEvalConfig(max_samples=20000, mesh_sample_spacing_m=0.02)
+    pts = mesh_surface_samples(path, box, cfg)
+    assert abs(len(pts) - mesh.area / 0.02 ** 2) < 0.01 * len(pts)
+    assert np.all(box.contains(pts, 1e-6))
+    m = point_cloud_metrics(pts, mesh, cfg, box)
+    assert m["accuracy_median_m"] < 1e-6 and m["completeness_5cm"] > 0.95
