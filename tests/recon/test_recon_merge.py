@@ -152,6 +152,31 @@ def test_models_without_shared_images_are_bridged_by_their_matches():
     assert len(merged) == 2 and reports == []
 
 
+def _pair_matches(pts, cams, i: int, j: int) -> dict:
+    """The verified matches of one image pair (image ids = index + 1), as the database would hold them."""
+    vi, vj = _visible(pts, cams, i)[0], _visible(pts, cams, j)[0]
+    _, ki, kj = np.intersect1d(vi, vj, return_indices=True)
+    return {(i + 1, j + 1): np.column_stack([ki, kj])}
+
+
+def test_models_seen_from_one_image_pair_are_bridged_both_ways():
+    # Round a building corner the only link may be one pair: image 6 of the first model and image 7 of the second.
+    # Image 7 registers into the first model and image 6 into the second: two shared images, one each way.
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 7), rng)
+    b = _model(pts, cams, range(7, 12), rng)
+    b.transform(_random_sim3())
+    matches = _pair_matches(pts, cams, 6, 7)
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[], matches=matches)
+    assert len(merged) == 1 and len(reports) == 1
+    assert sorted(reports[0].bridged_images) == ["im006.jpg", "im007.jpg"]
+    got = np.array([_centres(merged[0])[f"im{i:03d}.jpg"] for i in range(12)])
+    true = np.array([c for _, c in cams])
+    to_truth = pycolmap.estimate_sim3d(got, true)
+    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    assert err.max() < 0.02
+
+
 def test_export_after_a_merge_leaves_no_stale_text_model(tmp_path):
     from swarmscan.recon.sfm import export_model
 

@@ -67,10 +67,19 @@ class MergeConfig:
     """A source point is fused with the target point seen by the same keypoint of a shared image when they lie
     within this fraction of the median scene depth after the similarity; farther, the source point keeps
     only its other observations."""
-    min_bridge_matches: int = 30
-    """Models that share no registered image: an image of the smaller one is registered into the larger (PnP)
-    when at least this many of its keypoints are verified matches of the larger model's 3D points and as many
-    are PnP inliers (0: no bridging)."""
+    min_bridge_matches: int = 15
+    """Models that share too few registered images: an image of either model is registered into the other (PnP)
+    when at least this many of its keypoints are verified matches of the other model's 3D points and as many are
+    PnP inliers (0: no bridging). 15, not 30: on the small scenario the right facade's model is reached by one
+    image each way round the back corner, with 34 and 18 inliers; a wrong registration at so few inliers is
+    caught by the shared cameras' agreement after the similarity (the left facade's 10-inlier candidates
+    disagreed by metres and were refused)."""
+    ba_prior_std_factor: float = 10.0
+    """The merged model's bundle adjustment holds each camera to its position prior with the prior's standard
+    deviation times this. Loose because a part tied by a few images round a corner is otherwise turned about
+    that seam by its priors' drift (small scenario, right facade merged through two corner images: the part's
+    cameras 13 cm off with the priors as stored, 3.2 cm at 3x, 3.0 cm at 10x, as alone 1.5 cm); the priors then
+    only hold the gauge, and the merged model is placed in the mission frame afterwards by one similarity."""
     ba_loss_scale_px: float = 1.0
     """Scale of the Cauchy loss on reprojections in the merged model's bundle adjustment, pixels (0: squared
     loss). Robust because wrong fused points and the parts' few bad observations would bend the cameras

@@ -53,8 +53,8 @@ class MergeReport:
     camera_residuals_deg: list[float]
     """Rotation angle between each shared camera's orientation in the two models after the similarity."""
     bridged_images: list[str] = field(default_factory=list)
-    """Images of the source registered into the target by their verified matches to the target's 3D points
-    (PnP), when the models shared no registered images: they are the shared images above."""
+    """Images of either model registered into the other by their verified matches to its 3D points (PnP), when
+    the models shared too few registered images: they are among the shared images above."""
     merged_points: int = 0
     """Source points fused with an existing target point (the rest were added as new points)."""
     ba_reprojection_px: float = float("nan")
@@ -216,34 +216,43 @@ def load_verified_matches(db_path, min_inliers: int = 15) -> dict[tuple[int, int
     return out
 
 
-def bridge_images(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: MergeConfig):
+def _pnp_links(tgt, src, iid: int, tgt_reg: set[int], matches: dict[tuple[int, int], np.ndarray]) -> dict[int, int]:
+    """Keypoints of image ``iid`` (registered in ``src``) whose verified matches to a registered image of ``tgt``
+    observe one of ``tgt``'s 3D points: {keypoint: 3D point of tgt}, one keypoint per 3D point."""
+    corr: dict[int, int] = {}
+    used: set[int] = set()
+    for (a, b), m in matches.items():
+        if a == iid and b in tgt_reg:
+            ks, kt, j = m[:, 0], m[:, 1], b
+        elif b == iid and a in tgt_reg:
+            ks, kt, j = m[:, 1], m[:, 0], a
+        else:
+            continue
+        pts2 = tgt.images[j].points2D
+        for k_s, k_t in zip(ks, kt, strict=True):
+            q = pts2[int(k_t)]
+            if q.has_point3D() and int(k_s) not in corr and int(q.point3D_id) not in used:
+                corr[int(k_s)] = int(q.point3D_id)
+                used.add(int(q.point3D_id))
+    return corr
+
+
+def bridge_images(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: MergeConfig, min_images: int | None = None):
     """``tgt`` extended by the images of ``src`` whose verified matches reach enough of ``tgt``'s 3D points,
     each registered by robust PnP (``estimate_and_refine_absolute_pose``) and linked to those points; None when
-    fewer than ``min_shared_images`` such images. Why: models of one flight that share no registered image
-    may still see the same wall; these images become the shared images the similarity is estimated from."""
+    fewer than ``min_images`` (default ``min_shared_images``) such images. Why: models of one flight that share
+    no registered image may still see the same wall; these images become the shared images the similarity is
+    estimated from."""
     import pycolmap
 
+    need = cfg.min_shared_images if min_images is None else min_images
     tgt_reg = set(int(i) for i in tgt.reg_image_ids())
     found = []
     for iid in src.reg_image_ids():
         iid = int(iid)
         if iid in tgt_reg:
             continue
-        corr: dict[int, int] = {}  # keypoint of the source image -> 3D point of the target
-        used: set[int] = set()
-        for (a, b), m in matches.items():
-            if a == iid and b in tgt_reg:
-                ks, kt, j = m[:, 0], m[:, 1], b
-            elif b == iid and a in tgt_reg:
-                ks, kt, j = m[:, 1], m[:, 0], a
-            else:
-                continue
-            pts2 = tgt.images[j].points2D
-            for k_s, k_t in zip(ks, kt, strict=True):
-                q = pts2[int(k_t)]
-                if q.has_point3D() and int(k_s) not in corr and int(q.point3D_id) not in used:
-                    corr[int(k_s)] = int(q.point3D_id)
-                    used.add(int(q.point3D_id))
+        corr = _pnp_links(tgt, src, iid, tgt_reg, matches)
         if len(corr) < cfg.min_bridge_matches:
             continue
         im = src.images[iid]
@@ -254,9 +263,11 @@ def bridge_images(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: Mer
         res = pycolmap.estimate_and_refine_absolute_pose(xy, xyz, cam)
         if res is None or int(res["num_inliers"]) < cfg.min_bridge_matches:
             continue
+        log.debug("merge: %s registers into the other model with %d of %d PnP inliers", im.name,
+                  int(res["num_inliers"]), len(corr))
         found.append((iid, res["cam_from_world"], [(int(k), corr[int(k)]) for k, ok in
                                                    zip(keys, res["inlier_mask"], strict=True) if ok]))
-    if len(found) < cfg.min_shared_images:
+    if not found or len(found) < need:
         return None, []
     ext = pycolmap.Reconstruction(tgt)
     for iid, pose, links in found:
@@ -312,9 +323,26 @@ def merge_into(tgt, src, sim, point_merge_dist: float):
     return merged, n_fused
 
 
+def loosened_priors(pose_priors: list, std_factor: float) -> list:
+    """Copies of the position priors with their standard deviations multiplied by ``std_factor``."""
+    import pycolmap
+
+    if std_factor == 1.0:
+        return list(pose_priors)
+    out = []
+    for p in pose_priors:
+        q = pycolmap.PosePrior(position=np.asarray(p.position, float),
+                               position_covariance=np.asarray(p.position_covariance, float) * std_factor ** 2,
+                               coordinate_system=p.coordinate_system)
+        q.corr_data_id = p.corr_data_id
+        out.append(q)
+    return out
+
+
 def bundle_adjust(rec, pose_priors: list, refine_intrinsics: bool, num_threads: int, loss_scale_px: float) -> None:
     """Bundle adjustment of a merged model, with the position priors when there are any (they keep its scale and
-    place, as in incremental mapping; the seam between the parts is closed by the reprojections).
+    place, as in incremental mapping; the seam between the parts is closed by the reprojections; the caller
+    loosens the priors, see ``MergeConfig.ba_prior_std_factor``).
 
     The reprojections get a Cauchy loss: a fused point of a wrong match, or the few bad observations a model
     brings along, would otherwise bend the cameras near them (on demo2 one camera stayed 14 cm off with a
@@ -353,19 +381,36 @@ def _prior_residual(rec, pose_priors: list) -> float:
     return float(np.median(d)) if d else float("nan")
 
 
+def _bridged_pair(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: MergeConfig):
+    """Both models extended by the other's images that register into them by PnP (see ``bridge_images``):
+    (tgt extended, src extended, names of the bridged images), or the models unchanged and no names when the
+    images registered in both, old and bridged, are fewer than ``min_shared_images``.
+
+    Why both ways: round a building corner the two models' 3D points are each triangulated by their own side's
+    images; a corner view of the larger model may see the smaller one's points well where no image of the
+    smaller one sees enough of the larger one's (on the small scenario one image bridged each way)."""
+    shared = len(shared_image_ids(tgt, src))
+    ext_t, into_t = bridge_images(tgt, src, matches, cfg, min_images=1)
+    ext_s, into_s = bridge_images(src, tgt, matches, cfg, min_images=1)
+    if shared + len(into_t) + len(into_s) < cfg.min_shared_images:
+        return tgt, src, []
+    return ext_t if ext_t is not None else tgt, ext_s if ext_s is not None else src, into_t + into_s
+
+
 def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intrinsics: bool = False,
                  num_threads: int = 1, matches: dict | None = None) -> tuple[list, list[MergeReport]]:
     """Greedily merge models that share images, largest first; returns the models (merged ones replaced by
     their union, the rest unchanged, largest first) and one report per merge.
 
-    Models that share no registered image are bridged through ``matches`` (the database's verified matches,
-    see ``bridge_images``) when given. Each merge is bundle-adjusted at once, so the next merge starts from a
+    Models that share too few registered images are bridged through ``matches`` (the database's verified
+    matches, see ``_bridged_pair``) when given. Each merge is bundle-adjusted at once, so the next merge starts from a
     consistent model.
     """
     remaining = sorted(models, key=lambda r: r.num_reg_images(), reverse=True)
     reports: list[MergeReport] = []
     if not cfg.enabled or len(remaining) < 2:
         return remaining, reports
+    ba_priors = loosened_priors(pose_priors, cfg.ba_prior_std_factor)
     out = []
     while remaining:
         tgt = remaining.pop(0)
@@ -373,24 +418,23 @@ def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intri
         while changed:
             changed = False
             for k, src in enumerate(remaining):
-                base, bridged = tgt, []
+                base, other, bridged = tgt, src, []
                 sim, rep = estimate_similarity(tgt, src, cfg)
                 if sim is None and rep is None and matches and cfg.min_bridge_matches > 0:
-                    ext, bridged = bridge_images(tgt, src, matches, cfg)
-                    if ext is not None:
-                        base = ext
-                        sim, rep = estimate_similarity(ext, src, cfg)
+                    base, other, bridged = _bridged_pair(tgt, src, matches, cfg)
+                    if bridged:
+                        sim, rep = estimate_similarity(base, other, cfg)
                 if sim is None:
                     continue
                 rep.bridged_images = bridged
                 tol = cfg.point_merge_depth_ratio * _median_depth(base)
-                merged, rep.merged_points = merge_into(base, src, sim, tol)
-                bundle_adjust(merged, pose_priors, refine_intrinsics, num_threads, cfg.ba_loss_scale_px)
+                merged, rep.merged_points = merge_into(base, other, sim, tol)
+                bundle_adjust(merged, ba_priors, refine_intrinsics, num_threads, cfg.ba_loss_scale_px)
                 rep.ba_reprojection_px = float(merged.compute_mean_reprojection_error())
                 rep.ba_prior_residual_m = _prior_residual(merged, pose_priors)
                 if bridged:
-                    log.info("merge: the models shared no image; %d image(s) of the smaller registered into the "
-                             "larger by their matches to its points: %s", len(bridged), ", ".join(bridged))
+                    log.info("merge: the models shared too few images; %d image(s) registered into the other model "
+                             "by their matches to its points: %s", len(bridged), ", ".join(bridged))
                 log.info("merge: model of %d images merged into one of %d via %d shared image(s) (%s, %d inliers "
                          "of %d common points): shared cameras %s m, %s deg after the similarity (scale %.4f); "
                          "%d points fused; after bundle adjustment %d images, reprojection %.2f px, median "
