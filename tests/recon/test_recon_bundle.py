@@ -7,9 +7,10 @@ import pytest
 
 pycolmap = pytest.importorskip("pycolmap")
 
+from synthetic_model import _centres, _model, _scene  # noqa: E402
+
 from swarmscan.geometry import umeyama  # noqa: E402
 from swarmscan.recon.bundle import bundle_adjust  # noqa: E402
-from synthetic_model import _centres, _model, _scene  # noqa: E402
 
 
 def _bend(rec, amount_m: float) -> None:
@@ -26,7 +27,7 @@ def _bend(rec, amount_m: float) -> None:
         R = im.cam_from_world().rotation.matrix()
         c2 = c + shift(c[0])
         im.frame.rig_from_world = pycolmap.Rigid3d(pycolmap.Rotation3d(R), -R @ c2)
-    for pid, p in rec.points3D.items():
+    for p in rec.points3D.values():
         p.xyz = p.xyz + shift(p.xyz[0])
 
 

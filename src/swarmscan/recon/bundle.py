@@ -36,7 +36,8 @@ class BundleReport:
 def bundle_adjust(rec, pose_priors: list, refine_intrinsics: bool, num_threads: int, loss_scale_px: float,
                   max_iterations: int | None = None, function_tolerance: float | None = None) -> BundleReport:
     """Adjust every registered image and point of ``rec`` in place, with the position priors when there are
-    at least three for its images (they keep its scale and place), else with three points' gauge fixed.
+    at least three for its images (they keep its scale and place; a merge loosens them first, see
+    ``MergeConfig.ba_prior_std_factor``), else with three points' gauge fixed.
 
     The reprojections get a Cauchy loss of scale ``loss_scale_px`` (0: squared): a point of a wrong match, or
     the few bad observations a merged part brings along, would otherwise bend the cameras near them (on demo2
