@@ -55,3 +55,18 @@ def test_killed_writer_loses_no_committed_frame(tmp_path):
         data = f.image_path.read_bytes()
         assert data[:2] == b"\xff\xd8" and data[-2:] == b"\xff\xd9"
     assert [f.seq for f in frames] == list(range(len(frames)))
+
+
+def test_the_digest_follows_the_content_not_the_files(tmp_path):
+    db = tmp_path / "frames.sqlite"
+    _writer(db, 3)
+    with FrameStore(db, readonly=True) as store:
+        first = store.digest()
+    wal = tmp_path / "frames.sqlite-wal"
+    wal.touch()  # what a reader of a WAL database may do
+    with FrameStore(db, readonly=True) as store:
+        assert store.digest() == first
+    with FrameStore(db) as store:
+        store.add("d0", 7, 0.7, np.zeros((48, 64, 3), np.uint8), Pose.identity(), CAM)
+    with FrameStore(db, readonly=True) as store:
+        assert store.digest() != first

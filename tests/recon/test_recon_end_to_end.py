@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -83,6 +84,12 @@ def test_resume_skips_everything_and_rerun_from_redoes_only_later_stages(recon_r
     s = reconstruct(run, cfg=small_config())
     assert all(v["skipped"] for v in s["stages"].values())
     assert time.perf_counter() - t0 < 10
+    for suffix in ("", "-wal"):  # what evaluating the run may do to the frame store's files
+        p = run / f"frames.sqlite{suffix}"
+        p.touch()
+        os.utime(p, (time.time() + 5, time.time() + 5))
+    s = reconstruct(run, cfg=small_config())
+    assert all(v["skipped"] for v in s["stages"].values())
     before = (run / "sparse" / "0" / "images.bin").stat().st_mtime
     s = reconstruct(run, cfg=small_config(), rerun_from="mesh")
     assert [k for k, v in s["stages"].items() if not v["skipped"]] == ["mesh"]

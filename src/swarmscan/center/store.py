@@ -10,6 +10,7 @@ True poses never go here: in simulation they are written apart, by the simulator
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sqlite3
 from collections.abc import Iterator
@@ -117,6 +118,17 @@ class FrameStore:
 
     def drone_ids(self) -> list[str]:
         return [r[0] for r in self._db.execute("SELECT DISTINCT drone_id FROM frames ORDER BY drone_id")]
+
+    def digest(self) -> str:
+        """A hash of every stored row (frames and metadata): what the store holds, whatever its files' times.
+
+        Why not the files' modification times: a reader of a WAL database may create or truncate its ``-wal``
+        file, so evaluating a run would make its reconstruction look stale and redo it from the start."""
+        h = hashlib.sha256()
+        for table in ("frames", "meta"):
+            for row in self._db.execute(f"SELECT * FROM {table} ORDER BY 1, 2"):
+                h.update(repr(row).encode())
+        return h.hexdigest()[:16]
 
     def __len__(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM frames").fetchone()[0])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,11 +116,11 @@ def load_manifest(path: Path) -> ImageSet:
 
 
 def _source_inputs(source: Path, out_root: Path) -> list[Path]:
-    """Files whose change invalidates the import: the frame store and every image file (a stat each)."""
+    """Files whose change invalidates the import: every image file (a stat each), and a plain folder itself."""
     from swarmscan.recon.inputs import IMAGE_SUFFIXES
 
     if is_run_folder(source):
-        base = [source / "frames.sqlite", source / "frames.sqlite-wal"]
+        base = []  # the frame store is judged by its content (see _store_digest), not its files' times
         folder = source / "images"
     else:
         base = [source]  # a folder's mtime changes when files are added or removed
@@ -128,6 +129,21 @@ def _source_inputs(source: Path, out_root: Path) -> list[Path]:
     files = [p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES
              and out_res not in p.resolve().parents]
     return base + files
+
+
+def _store_digest(source: Path) -> str | None:
+    """The frame store's content hash for a run folder (None for a plain folder or a store that cannot be read:
+    the import stage then reports the problem)."""
+    from swarmscan.center.store import FrameStore
+    from swarmscan.errors import StoreError
+
+    if not is_run_folder(source):
+        return None
+    try:
+        with FrameStore(source / "frames.sqlite", readonly=True) as store:
+            return store.digest()
+    except (StoreError, sqlite3.Error):
+        return None
 
 
 def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None = None,
@@ -198,7 +214,7 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
     stages = [
         Stage("import", do_import, lambda: _source_inputs(source, out_root), [paths.manifest],
               {"skip_bad": cfg.skip_bad_images, "hfov": cfg.default_hfov_deg, "min": cfg.min_images,
-               "source": _portable(source, out_root)}),
+               "source": _portable(source, out_root), "frames": _store_digest(source)}),
         Stage("features", do_features, after("import"), [paths.database],
               {"features": c["features"], "priors": cfg.mapping.use_pose_priors,
                "std": cfg.mapping.default_prior_std_m, "min_std": cfg.mapping.min_prior_std_m,
