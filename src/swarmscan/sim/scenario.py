@@ -28,7 +28,7 @@ from swarmscan.sim.wind import WindConfig
 
 log = logging.getLogger(__name__)
 
-PRESETS = ("paper", "small", "tello-300x200x50")
+PRESETS = ("paper", "paper-sides", "small", "tello-300x200x50")
 """Names of the scenario files shipped with the package."""
 
 
