@@ -8,7 +8,8 @@ from pathlib import Path
 
 def add_flight_arguments(p) -> None:
     """Options shared by ``simulate`` and ``demo``."""
-    p.add_argument("--scenario", default="small", help="preset name (small, paper, tello-300x200x50) or YAML file")
+    p.add_argument("--scenario", default="small",
+                   help="preset name (small, paper, paper-sides, tello-300x200x50) or YAML file")
     p.add_argument("--out", help="run folder (default: runs/<scenario name>)")
     p.add_argument("--backend", default="auto", choices=["auto", "gl", "raycast"], help="renderer")
     p.add_argument("--realtime", action="store_true", help="run the simulated clock at wall-clock speed")
