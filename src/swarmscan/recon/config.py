@@ -143,8 +143,12 @@ class DenseConfig:
     """Images are downscaled to this longer side for stereo."""
     min_baseline_ratio: float = 0.06
     """Minimum baseline / scene depth of a stereo pair."""
-    max_baseline_ratio: float = 0.9
-    """Maximum baseline / scene depth of a stereo pair."""
+    max_baseline_ratio: float = 1.1
+    """Maximum baseline / scene depth of a stereo pair. Above 1 because the plan spaces captures along a row by
+    the footprint times (1 - overlap), which at the paper's 90 deg and 50 % is the distance D itself: with 0.9
+    the neighbours in a row were never partners where the view's depth was D, the band at each row's own
+    height is seen by that row alone, and it had no stereo (paper scenario: completeness at 5 cm of the seen
+    surface 77.2 -> 82.2 % with 1.1, back facade 66 -> 75 %, for 729 instead of 647 pairs; 1.4 gave the same)."""
     max_pair_angle_deg: float = 25.0
     """Maximum angle between the optical axes of a stereo pair."""
     pairs_per_image: int = 3
