@@ -187,8 +187,12 @@ class MeshConfig:
 
     enabled: bool = True
     """Build ``model.ply``/``model.glb`` from the fused cloud."""
-    poisson_depth: int = 10
-    """Octree depth of Poisson reconstruction."""
+    poisson_depth: int = 11
+    """Octree depth of Poisson reconstruction. The octree spans the whole fused cloud (ground and neighbours
+    included, ~150 m on the paper scenario), so depth 10 meant ~15 cm cells. Paper scenario, the trimmed mesh
+    after one similarity, completeness at 5 cm of the seen surface: depth 10 72.2 %, 11 77.7 %, 12 79.6 %
+    (the dense cloud itself 82.2 %); mesh file 12 / 50 / 167 MB, stage 38 / 135 / 302 s, peak RSS 2.5 / 4.7 GB
+    at 11 / 12 (loaded machine)."""
     trim_distance_voxels: float = 3.0
     """Faces farther than this many fusion voxels from any fused point are cut away."""
 
