@@ -30,6 +30,11 @@ def test_registers_at_least_95_percent(recon_run, metrics):
     assert metrics["images"] == recon_run["n"]
     assert metrics["registered_fraction"] >= 0.95
 
+    # each kept model got the final adjustment, run to convergence, and it did not make things worse
+    mapping = recon_run["summary"]["stages"]["mapping"]["summary"]
+    assert len(mapping["final_ba"]) == mapping["num_kept_models"]
+    assert all(r["converged"] and r["final_cost"] <= r["initial_cost"] for r in mapping["final_ba"])
+
 
 def test_metric_scale_within_2_percent_from_priors(metrics):
     cams = metrics["cameras"]

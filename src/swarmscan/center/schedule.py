@@ -66,9 +66,7 @@ def neighbours(airspaces: dict[str, Box3], distance_m: float) -> dict[str, set[s
     out: dict[str, set[str]] = {d: set() for d in ids}
     for i, a in enumerate(ids):
         for b in ids[i + 1:]:
-            A, B = airspaces[a], airspaces[b]
-            gap = np.maximum(0.0, np.maximum(A.min - B.max, B.min - A.max))
-            if float(np.linalg.norm(gap)) < distance_m:
+            if airspaces[a].gap(airspaces[b]) < distance_m:
                 out[a].add(b)
                 out[b].add(a)
     return out

@@ -42,6 +42,11 @@ class Box3:
         d = np.maximum(np.maximum(self.min - p, p - self.max), 0.0)
         return np.linalg.norm(d, axis=1)
 
+    def gap(self, other: Box3) -> float:
+        """Euclidean distance between this box and ``other``, metres (0 when they touch or overlap)."""
+        d = np.maximum(np.maximum(self.min - other.max, other.min - self.max), 0.0)
+        return float(np.linalg.norm(d))
+
     def to_dict(self) -> dict:
         return {"min": [float(v) for v in self.min], "max": [float(v) for v in self.max]}
 

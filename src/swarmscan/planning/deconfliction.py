@@ -62,11 +62,6 @@ def _pair_min_distance(ta: np.ndarray, pa: np.ndarray, tb: np.ndarray, pb: np.nd
     return float(d[i]), float(t[i] + s[i] * (t[i + 1] - t[i]))
 
 
-def _box_gap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> float:
-    gap = np.maximum(np.maximum(lo_a - hi_b, lo_b - hi_a), 0.0)
-    return float(np.linalg.norm(gap))
-
-
 def _densify(p: np.ndarray, step_m: float) -> np.ndarray:
     """Points along the polyline ``p`` (N, 3) at most ``step_m`` apart (for distance-to-box checks)."""
     out = [p[:1]]
@@ -85,8 +80,8 @@ def check_plans(ids: list[str], times: list[np.ndarray], positions: list[np.ndar
     A leg intrudes when a point of it lies strictly inside another drone's airspace.
     """
     n = len(ids)
-    boxes = [(p.min(axis=0), p.max(axis=0)) for p in positions]
-    pairs = sorted(((_box_gap(*boxes[i], *boxes[j]), i, j) for i, j in itertools.combinations(range(n), 2)))
+    boxes = [Box3(p.min(axis=0), p.max(axis=0)) for p in positions]
+    pairs = sorted(((boxes[i].gap(boxes[j]), i, j) for i, j in itertools.combinations(range(n), 2)))
     best, best_pair, best_t = float("inf"), None, None
     for gap, i, j in pairs:
         if gap >= best:
@@ -99,7 +94,7 @@ def check_plans(ids: list[str], times: list[np.ndarray], positions: list[np.ndar
     for i in range(n):
         dense = _densify(positions[i], step_m)
         min_bld = min(min_bld, float(building.distance(dense).min()))
-        lo, hi = boxes[i]
+        lo, hi = boxes[i].min, boxes[i].max
         for j in range(n):
             a = airspaces[j]
             if j == i or np.any(lo >= a.max) or np.any(hi <= a.min):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +30,7 @@ class BundleReport:
     reprojection_px: float
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        return asdict(self)
 
 
 def bundle_adjust(rec, pose_priors: list, refine_intrinsics: bool, num_threads: int, loss_scale_px: float,

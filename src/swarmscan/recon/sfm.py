@@ -276,6 +276,9 @@ class MappingResult:
     merges: list = field(default_factory=list)
     """One report per merge of two models that shared images (``merge.MergeReport.to_dict``): shared images,
     the similarity's scale and inliers, the shared cameras' residuals after it, the bundle adjustment."""
+    final_ba: list = field(default_factory=list)
+    """Per kept model, the final adjustment's report (``bundle.BundleReport.to_dict``: steps, seconds, cost
+    before and after, converged, reprojection)."""
 
 
 def _map_once(pycolmap, mapper: str, images: ImageSet, db_path: Path, out: Path, cfg: ReconConfig) -> dict:
@@ -393,8 +396,7 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
         if frac < cfg.mapping.min_registered_fraction:
             raise ReconstructionError(f"mapping: only {best_n} of {n} images registered ({frac:.0%}); the images do "
                                       f"not overlap enough")
-        if cfg.mapping.final_ba:
-            _final_bundle_adjustment(best, images, cfg, use_priors)
+        final_ba = _final_bundle_adjustment(best, images, cfg, use_priors) if cfg.mapping.final_ba else []
         staged = []
         for k, rec in enumerate(best):
             d = tmp / f"kept_{k}"
@@ -407,7 +409,7 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
             d.rename(sparse / str(k))
         res = MappingResult(n, best_n, int(sum(r.num_points3D() for r in best)), n_models, use_priors,
                             float(best[0].compute_mean_reprojection_error()), used, len(best),
-                            best[0].num_reg_images(), best_key[0], [r.to_dict() for r in best_merges])
+                            best[0].num_reg_images(), best_key[0], [r.to_dict() for r in best_merges], final_ba)
         log.info("mapping: %d/%d images registered in %d model(s) (%s), %d points, reprojection %.2f px", best_n, n,
                  len(best), used, res.num_points, res.mean_reproj_error_px)
         return res
@@ -415,16 +417,20 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _final_bundle_adjustment(models: list, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> None:
+def _final_bundle_adjustment(models: list, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> list[dict]:
     """Each kept model adjusted to convergence (``recon/bundle.py`` says why), then placed again by its
-    similarity to the priors: the adjustment holds three points' gauge, not the mission frame."""
+    similarity to the priors: the adjustment holds three points' gauge, not the mission frame. Returns the
+    adjustments' reports."""
     m = cfg.mapping
+    reports = []
     for rec in models:
-        bundle_adjust(rec, [], refine_intrinsics(images, cfg), cfg.num_threads, m.final_ba_loss_scale_px,
-                      m.final_ba_max_iterations, m.final_ba_function_tolerance)
+        reports.append(bundle_adjust(rec, [], refine_intrinsics(images, cfg), cfg.num_threads,
+                                     m.final_ba_loss_scale_px, m.final_ba_max_iterations,
+                                     m.final_ba_function_tolerance).to_dict())
         if use_priors and not align_to_priors(rec, images, cfg):
             log.warning("mapping: after the final adjustment a model of %d images no longer aligns to its priors",
                         rec.num_reg_images())
+    return reports
 
 
 def align_to_priors(rec, images: ImageSet, cfg: ReconConfig) -> bool:
