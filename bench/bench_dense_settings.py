@@ -6,7 +6,7 @@ with that value, and the copy is judged against the truth after one similarity o
 ``dense_aligned`` / ``mesh_aligned`` figures of ``swarmscan evaluate``).
 
 Usage (the run must be simulated and reconstructed already):
-    .venv/bin/python bench/bench_dense_settings.py --run runs/demo
+    .venv/bin/python bench/bench_dense_settings.py                 # runs/demo, after `make demo`
     .venv/bin/python bench/bench_dense_settings.py --run runs/paper --baseline-ratios 0.9,1.1,1.4 \
         --poisson-depths 10,11,12
 
@@ -56,14 +56,16 @@ def _one(run: Path, tmp: Path, label: str, ratio: float | None, depth: int | Non
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", type=Path, required=True, help="a simulated, reconstructed run folder")
+    ap.add_argument("--run", type=Path, default=Path("runs/demo"),
+                    help="a simulated, reconstructed run folder (default runs/demo, what 'make demo' writes)")
     ap.add_argument("--baseline-ratios", default="0.9,1.1", help="dense.max_baseline_ratio values")
     ap.add_argument("--poisson-depths", default="10,11", help="mesh.poisson_depth values (dense at its default)")
     ap.add_argument("--tmp", type=Path, default=Path(tempfile.gettempdir()), help="where the copies go")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if not (args.run / "sparse" / "0").is_dir():
-        raise SystemExit(f"{args.run}: not reconstructed (run 'swarmscan reconstruct {args.run}' first)")
+        print(f"skipped: {args.run} holds no reconstruction (run 'make demo', or 'swarmscan reconstruct' on a run)")
+        return
     tmp = Path(tempfile.mkdtemp(prefix="dense-settings.", dir=args.tmp))
     rows = [_one(args.run, tmp, f"ratio-{r}", float(r), None) for r in args.baseline_ratios.split(",") if r]
     rows += [_one(args.run, tmp, f"depth-{d}", None, int(d)) for d in args.poisson_depths.split(",") if d]
