@@ -147,3 +147,40 @@ def test_checking_pairs_are_those_that_measured_the_surface_not_one_in_front(tex
     out = consistent_points(maps, pts, cfg)
     for k in range(3):
         assert out[k][0].mean() > 0.5
+
+
+def _pair(views, i, j, cfg):
+    pd, colors = stereo_pair_disparity(views[i][0], views[j][0], cfg, views[i][1], views[j][1])
+    return pd, pair_points(pd, colors)[0]
+
+
+def test_a_strip_only_one_pair_sees_is_kept_unless_another_pair_could_measure_it(texture):
+    # Captures 1.6 m apart at 4 m with a 90 deg field: a strip of the wall is seen by two images only, one
+    # pair, and nothing can confirm it. It is kept on the pair's own check, not dropped for want of a second.
+    views = [wall_view(x, texture) for x in (0.0, 1.6, 3.2)]
+    cfg = DenseConfig()
+    (m01, p01), (m12, p12) = _pair(views, 0, 1, cfg), _pair(views, 1, 2, cfg)
+    strip = p01[:, 0] < 3.2 - DEPTH - 0.2  # left of the third image's field, where only (0, 1) sees
+    keep = consistent_points([m01, m12], [p01, p12], cfg)[0][0]
+    assert strip.sum() > 500 and keep[strip].mean() > 0.9
+    strict = consistent_points([m01, m12], [p01, p12], DenseConfig(keep_unverifiable=False))[0][0]
+    assert strict[strip].mean() < 0.05
+    # A pair of the same geometry that could measure the strip but found nothing there vetoes it.
+    blind = PairDisparity(m01.R_rect_world, m01.centre, m01.f, m01.cx, m01.cy, m01.baseline_m, m01.stride,
+                          np.full_like(m01.disp16, -1), m01.seen_ref, m01.seen_partner)
+    vetoed = consistent_points([m01, m12, blind], [p01, p12, np.zeros((0, 3))], cfg)[0][0]
+    assert vetoed[strip].mean() < 0.05
+
+
+def test_a_pair_looking_the_other_way_does_not_veto(texture):
+    # The wall seen from behind (a pair on the far side of it, looking -y): its frustum holds the strip, but it
+    # looks at another surface; the strip stays.
+    views = [wall_view(x, texture) for x in (0.0, 1.6)]
+    cfg = DenseConfig()
+    m01, p01 = _pair(views, 0, 1, cfg)
+    R_back = m01.R_rect_world * np.array([[-1], [1], [-1]])  # x and z flipped: looking -y
+    back = PairDisparity(R_back, np.array([1.6, 8.0, 1.5]), m01.f, m01.cx, m01.cy, m01.baseline_m, m01.stride,
+                         np.full_like(m01.disp16, -1))
+    assert back.measurable(p01).mean() > 0.5
+    keep = consistent_points([m01, back], [p01, np.zeros((0, 3))], cfg)[0][0]
+    assert keep.mean() > 0.9

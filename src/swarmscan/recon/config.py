@@ -160,6 +160,12 @@ class DenseConfig:
     min_views: int = 2
     """A stereo point is kept when this many distinct stereo pairs (itself included) measure the same depth
     (see ``consistency_px``)."""
+    keep_unverifiable: bool = True
+    """Also keep a pair's points that no other pair could have measured (outside both views of every other
+    pair), on the strength of the pair's own left-right check. The plan spaces captures by the footprint times
+    (1 - overlap): at the paper's 50 % a strip of facade is seen by exactly two images, one pair, and
+    ``min_views`` alone dropped it whole (the ground floor of the small scenario's side facades, below the
+    lowest row's partners from the row above). Where another pair could measure a point, it must agree."""
     consistency_px: float = 1.5
     """Two pairs agree on a point when their depths differ by at most this many pixels of disparity (of both
     pairs' depth uncertainty summed): tolerant where stereo is imprecise (short baseline, far), strict where it

@@ -178,6 +178,10 @@ class PairDisparity:
     """Grid cell (r, c) is rectified pixel (r * stride, c * stride)."""
     disp16: np.ndarray
     """(h, w) int16 disparity x 16; -1 where no trusted match."""
+    seen_ref: np.ndarray | None = None
+    """(h, w) bool: grid cells inside the reference image (the rectified grid is larger); None: all."""
+    seen_partner: np.ndarray | None = None
+    """(h, w) bool: the same for the partner's rectified image, on the same grid."""
 
     def disparity(self) -> np.ndarray:
         """(h, w) float32 disparity in pixels, NaN where none."""
@@ -207,6 +211,25 @@ class PairDisparity:
         with np.errstate(divide="ignore"):
             z_map = np.where(ok, np.float32(16.0 * self.f * self.baseline_m) / d16, np.nan).astype(np.float32)
         return z, z_map
+
+    def measurable(self, pts: np.ndarray) -> np.ndarray:
+        """Mask (N,) of world points inside both of this pair's rectified views and in front of them: those the
+        pair could have measured, whether or not it found a match there."""
+        p = (np.asarray(pts, np.float32) - self.centre.astype(np.float32)) @ self.R_rect_world.T.astype(np.float32)
+        z = p[:, 2]
+        h, w = self.disp16.shape
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (self.f / self.stride) / z
+            c = p[:, 0] * s + self.cx / self.stride
+            c_partner = (p[:, 0] - np.float32(self.baseline_m)) * s + self.cx / self.stride
+            r = p[:, 1] * s + self.cy / self.stride
+        ok = (z > 1e-6) & (c >= 0) & (c < w) & (c_partner >= 0) & (c_partner < w) & (r >= 0) & (r < h)
+        rr = np.where(ok, r, 0).astype(np.int64)
+        if self.seen_ref is not None:
+            ok &= self.seen_ref[rr, np.where(ok, c, 0).astype(np.int64)]
+        if self.seen_partner is not None:
+            ok &= self.seen_partner[rr, np.where(ok, c_partner, 0).astype(np.int64)]
+        return ok
 
 
 class UnusablePairError(ReconstructionError):
@@ -293,7 +316,7 @@ def stereo_pair_disparity(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarra
     ok &= (u_r >= 0) & (u_r <= W - 1)
     ok[ok] &= rect[1][1][vv[ok], np.clip(np.round(u_r[ok]).astype(int), 0, W - 1)]
     pd = PairDisparity(R_rect_world, np.asarray(c_i, float), float(f), float(cx), float(cy), B, stride,
-                       np.where(ok, d16, -1).astype(np.int16))
+                       np.where(ok, d16, -1).astype(np.int16), rect[0][1][vv, uu], rect[1][1][vv, uu])
     return pd, rect[0][0][vv, uu]
 
 
@@ -358,6 +381,33 @@ def _agreeing_fraction(pb: PairDisparity, pts: np.ndarray, cfg: DenseConfig) -> 
     return float(np.count_nonzero(np.abs(z_map[ok] - z_b[ok]) <= tol)) / len(pts)
 
 
+def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, depth_m: float,
+                          cfg: DenseConfig) -> np.ndarray:
+    """Mask (N,) of pair ``a``'s points (N, 3) that some other pair could have measured: inside both of its
+    views and not hidden behind the surface it measured there (a roof pair's frustum holds the side walls'
+    ground floor, behind the roof). Only pairs looking the same way (axes within twice ``max_pair_angle_deg``)
+    from within a few depths are tried: a pair looking across the surface, or at the building's other side,
+    would not measure it even where its frustum holds it (what hides the point from it, the near wall at the
+    edge of its disparity search, it often did not measure either)."""
+    seen = np.zeros(len(pts), bool)
+    if len(pts) == 0:
+        return seen
+    centre, axis = pairs[a].centre, pairs[a].R_rect_world[2]
+    cos_max = np.cos(np.radians(min(89.0, 2.0 * cfg.max_pair_angle_deg)))
+    for b, pb in enumerate(pairs):
+        if b == a or np.linalg.norm(pb.centre - centre) > 3.0 * depth_m or pb.R_rect_world[2] @ axis < cos_max:
+            continue
+        todo = np.flatnonzero(~seen)
+        if len(todo) == 0:
+            break
+        q = pts[todo]
+        inside = pb.measurable(q)
+        z_b, z_map = pb.lookup(q)
+        hidden = z_map < z_b - cfg.consistency_px * 2.0 * pb.depth_sigma(z_b)  # NaN compares False
+        seen[todo] = inside & ~hidden
+    return seen
+
+
 def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig):
     """Multi-view geometric consistency of the pairs' points; yields per pair (kept mask, refined points), one
     pair at a time so that the caller can fuse them as they come.
@@ -367,9 +417,10 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
     either pair (the sum of both pairs' depth uncertainties there). A wrong match of one pair (repetitive
     facade texture, reflections) is rarely confirmed by an independent pair at the same wrong depth, whereas a
     true surface is; the voxel vote this replaces needed two noisy points to fall into the same voxel, which
-    dropped most true surface seen by only two or three pairs. Kept points (``min_views`` pairs in all,
-    itself included) are moved along their own ray to the precision-weighted mean depth of all confirming
-    pairs, which averages out the independent disparity noise.
+    dropped most true surface seen by only two or three pairs. Points confirmed by ``min_views`` pairs in all
+    (itself included) are kept, with ``keep_unverifiable`` also those that no other pair could have measured
+    (see :class:`DenseConfig`); kept points are moved along their own ray to the precision-weighted mean depth
+    of all confirming pairs, which averages out the independent disparity noise.
     """
     n = len(pairs)
     probe = [pts[:: max(1, len(pts) // 200)] for pts in points]
@@ -401,6 +452,9 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
             w_sum[ok] += w
             dz_sum[ok] += w * diff[ok]
         keep = support >= cfg.min_views
+        if cfg.keep_unverifiable and not keep.all():
+            alone = np.flatnonzero(~keep)
+            keep[alone[~_measurable_by_others(pairs, a, pts[alone], float(np.median(z_a)), cfg)]] = True
         # Depth change along q's ray ~ along p's ray: the pairs' axes are within max_pair_angle_deg.
         z_new = z_a + dz_sum / w_sum
         ray = pts - pa.centre
