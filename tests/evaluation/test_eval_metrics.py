@@ -133,3 +133,29 @@ def test_a_mesh_is_judged_by_samples_of_its_surface_near_the_building(building, 
     assert np.all(box.contains(pts, 1e-6))
     m = point_cloud_metrics(pts, mesh, cfg, box)
     assert m["accuracy_median_m"] < 1e-6 and m["completeness_5cm"] > 0.95
+
+
+def test_faces_buried_in_another_part_are_not_surface():
+    # A pilaster (1 x 0.5 x 5 m) stands on the front wall of a 10 x 6 x 5 m block, as the simulator builds
+    # them: two boxes, the wall face running on behind the pilaster. That strip of wall is nobody's surface.
+    import trimesh
+
+    from swarmscan.evaluation.recon_metrics import truth_samples
+
+    block = trimesh.creation.box(extents=(10.0, 6.0, 5.0))
+    block.apply_translation([5.0, 3.0, 2.5])
+    pilaster = trimesh.creation.box(extents=(1.0, 0.5, 5.0))
+    pilaster.apply_translation([5.0, -0.25, 2.5])
+    mesh = trimesh.util.concatenate([block, pilaster])
+    cfg = ReconEvalConfig(max_samples=40000)
+    truth = truth_samples(mesh, cfg)
+    front_wall = (np.abs(truth.points[:, 1]) < 1e-6) & (truth.normals[:, 1] < -0.9)
+    behind = front_wall & (np.abs(truth.points[:, 0] - 5.0) < 0.5)
+    assert front_wall.sum() > 1000 and behind.sum() == 0
+    exterior = 2 * 10 * 5 + 2 * 6 * 5 + 10 * 6 - 1 * 5 + (2 * 0.5 * 5 + 1 * 5 + 1 * 0.5)  # the pilaster's 3 sides + top
+    assert truth.area_m2 == pytest.approx(exterior, rel=0.02)
+    # a cloud of the exterior only is complete
+    pts = sample_surface(mesh, facade_roof_faces(mesh), 1000000, seed=3)
+    keep = ~((np.abs(pts[:, 1]) < 1e-6) & (np.abs(pts[:, 0] - 5.0) < 0.5))
+    m = point_cloud_metrics(pts[keep], mesh, cfg, Box3([0, -0.5, 0], [10, 6, 5]))
+    assert m["completeness_5cm"] > 0.97

@@ -4,8 +4,9 @@
 * camera positions: error of the SfM camera centres against the true ones, in the mission frame as
   reconstructed and after a similarity alignment (whose scale tells the metric scale error);
 * accuracy: distances from reconstructed points to the true mesh (median, 90th percentile);
-* completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces and ground
-  excluded) that has a reconstructed point within tau; precision at tau and the F-score;
+* completeness at tau: fraction of the true facade and roof surface (sampled; bottom faces, ground and the
+  faces buried in other parts excluded) that has a reconstructed point within tau; precision at tau and the
+  F-score;
 * the same for the trimmed mesh (``model.ply``, what a user gets), judged by area-uniform samples of its
   surface: stereo leaves holes where a facade has no texture (glass), the mesh closes the small ones;
 * completeness_seen at tau: the same, restricted to the true surface that at least ``min_seen_views``
@@ -102,13 +103,60 @@ def sample_surface(mesh, mask: np.ndarray, n: int, seed: int = 0, return_faces: 
     return (pts, np.flatnonzero(mask)[idx]) if return_faces else pts
 
 
-def seen_samples(mesh, cfg: ReconEvalConfig, poses: list[Pose], intrinsics) -> np.ndarray:
-    """Mask over the completeness samples (same seed and count as :func:`point_cloud_metrics`) of those seen by
-    at least ``cfg.min_seen_views`` of the cameras ``poses`` (T_world_cam), see coverage.view_counts."""
+def buried(mesh, points: np.ndarray, normals: np.ndarray, offset_m: float = 0.01) -> np.ndarray:
+    """Mask (N,) of surface points (N, 3) with outward normals (N, 3) that lie inside another solid part of the
+    mesh or against it: stepping ``offset_m`` out along the normal, the first face hit faces away, i.e. is the
+    inside of a closed part. The world is built of overlapping boxes (a pilaster stands
+    on the facade's wall, a parapet on the roof), so the wall behind a pilaster and the roof under the parapet
+    are faces of the mesh that no camera can see and no reconstruction can hold: they are not the building's
+    surface (2.7 % of the small scenario's facades and roof)."""
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    out = np.zeros(len(P), bool)
+    if len(P) == 0:
+        return out
+    locs, ir, tri = mesh.ray.intersects_location(P + offset_m * N, N, multiple_hits=False)
+    if len(ir) == 0:
+        return out
+    facing_away = np.einsum("ij,ij->i", np.asarray(mesh.face_normals)[tri], N[ir]) > 0.0
+    out[ir[facing_away]] = True
+    return out
+
+
+@dataclass
+class TruthSamples:
+    """Area-uniform samples of the building's true exterior surface (facades and roof, without the faces buried
+    in other parts): what completeness is measured on."""
+
+    points: np.ndarray
+    """(N, 3) sample positions, world."""
+    faces: np.ndarray
+    """(N,) the true mesh's face each sample lies on."""
+    normals: np.ndarray
+    """(N, 3) outward unit normals."""
+    area_m2: float
+    """Area of that surface (the facade and roof faces' area times the share of samples not buried)."""
+
+
+def truth_samples(mesh, cfg: ReconEvalConfig) -> TruthSamples:
+    """The completeness samples of ``mesh``: ``cfg.max_samples`` drawn on the facade and roof faces with
+    ``cfg.seed``, those buried in another part (:func:`buried`) dropped."""
+    mask = facade_roof_faces(mesh)
+    pts, faces = sample_surface(mesh, mask, cfg.max_samples, cfg.seed, return_faces=True)
+    normals = np.asarray(mesh.face_normals)[faces]
+    hidden = buried(mesh, pts, normals)
+    area = float(np.asarray(mesh.area_faces)[mask].sum()) * (1.0 - float(hidden.mean()) if len(pts) else 1.0)
+    return TruthSamples(pts[~hidden], faces[~hidden], normals[~hidden], area)
+
+
+def seen_samples(mesh, cfg: ReconEvalConfig, poses: list[Pose], intrinsics,
+                 truth: TruthSamples | None = None) -> np.ndarray:
+    """Mask over the completeness samples (``truth``, default :func:`truth_samples`) of those seen by at least
+    ``cfg.min_seen_views`` of the cameras ``poses`` (T_world_cam), see coverage.view_counts."""
     from swarmscan.evaluation.coverage import view_counts
 
-    samples, faces = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed, return_faces=True)
-    counts = view_counts(mesh, samples, np.asarray(mesh.face_normals)[faces], poses, intrinsics)
+    truth = truth or truth_samples(mesh, cfg)
+    counts = view_counts(mesh, truth.points, truth.normals, poses, intrinsics)
     return counts >= cfg.min_seen_views
 
 
@@ -147,11 +195,12 @@ def crop_to_building(points: np.ndarray, box: Box3, margin_m: float, ground_clea
 
 
 def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box3 | None = None,
-                        seen: np.ndarray | None = None) -> dict:
+                        seen: np.ndarray | None = None, truth: TruthSamples | None = None) -> dict:
     """Accuracy, completeness, precision and F-score of a cloud (N, 3) against the true mesh.
 
-    ``seen``: optional mask over the completeness samples (:func:`seen_samples`); adds ``completeness_seen_*``
-    and ``seen_fraction`` (share of the facade and roof surface that the cameras saw).
+    ``seen``: optional mask over the completeness samples (``truth``, default :func:`truth_samples`; see
+    :func:`seen_samples`); adds ``completeness_seen_*`` and ``seen_fraction`` (share of the facade and roof
+    surface that the cameras saw).
     """
     import trimesh
     from scipy.spatial import cKDTree
@@ -166,12 +215,13 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
     rng = np.random.default_rng(cfg.seed)
     sub = pts if len(pts) <= cfg.max_points else pts[rng.choice(len(pts), cfg.max_points, replace=False)]
     _, dist, _ = trimesh.proximity.closest_point(mesh, sub)
-    samples, faces = sample_surface(mesh, facade_roof_faces(mesh), cfg.max_samples, cfg.seed, return_faces=True)
+    truth = truth or truth_samples(mesh, cfg)
+    samples = truth.points
     # Bounded search: samples far from every point (unseen facades) would otherwise make the query crawl.
     d_s, _ = cKDTree(pts).query(samples, k=1, distance_upper_bound=1.01 * max(cfg.taus_m))
     out = {"num_points": int(len(pts)), "accuracy_median_m": float(np.median(dist)),
            "accuracy_p90_m": float(np.percentile(dist, 90)), "accuracy_mean_m": float(np.mean(dist)),
-           "surface_area_m2": float(np.asarray(mesh.area_faces)[facade_roof_faces(mesh)].sum())}
+           "surface_area_m2": truth.area_m2}
     for tau in cfg.taus_m:
         p = float(np.mean(dist <= tau))
         r = float(np.mean(d_s <= tau))
@@ -184,7 +234,7 @@ def point_cloud_metrics(points: np.ndarray, mesh, cfg: ReconEvalConfig, box: Box
             out[f"completeness_seen_{cm}"] = float(np.mean(d_s[seen] <= tau)) if seen.any() else float("nan")
     if seen is not None:
         out["seen_fraction"] = float(np.mean(seen))
-    out["completeness_by_face"] = _completeness_by_face(d_s, np.asarray(mesh.face_normals)[faces], cfg.taus_m)
+    out["completeness_by_face"] = _completeness_by_face(d_s, truth.normals, cfg.taus_m)
     return out
 
 
@@ -305,26 +355,27 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
     mesh = load_true_mesh(rf.true_mesh)
     box = building_box_of(rf, mesh)
     seen = None
+    truth = truth_samples(mesh, cfg)
     if have_truth:
         intr = {r["name"]: CameraIntrinsics.from_dict(r["intrinsics"]) for r in manifest["images"]}
         names = [n for n in sorted(sfm_poses) if n in true_by_name and n in intr]
         if names:
-            seen = seen_samples(mesh, cfg, [true_by_name[n] for n in names], [intr[n] for n in names])
+            seen = seen_samples(mesh, cfg, [true_by_name[n] for n in names], [intr[n] for n in names], truth)
     clouds = {"dense": paths.fused, "sparse": paths.sparse_ply}
     for label, ply in clouds.items():
         if not ply.exists():
             continue
         pts, _ = read_points_ply(ply)
-        result[label] = point_cloud_metrics(pts, mesh, cfg, box, seen)
+        result[label] = point_cloud_metrics(pts, mesh, cfg, box, seen, truth)
         if cfg.align and T_align is not None and label == "dense":
-            result[f"{label}_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen)
+            result[f"{label}_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen, truth)
             per_model = _align_per_model(pts, paths.out.dense / "summary.json", model_sim3, T_align)
             if per_model is not None:
-                result[f"{label}_aligned_per_model"] = point_cloud_metrics(per_model, mesh, cfg, box, seen)
+                result[f"{label}_aligned_per_model"] = point_cloud_metrics(per_model, mesh, cfg, box, seen, truth)
     if paths.out.model_ply.exists():
         pts = mesh_surface_samples(paths.out.model_ply, box, cfg)
         if len(pts):
-            result["mesh"] = point_cloud_metrics(pts, mesh, cfg, box, seen)
+            result["mesh"] = point_cloud_metrics(pts, mesh, cfg, box, seen, truth)
             if cfg.align and T_align is not None:
-                result["mesh_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen)
+                result["mesh_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen, truth)
     return result
