@@ -56,3 +56,35 @@ def test_a_bent_model_is_straightened_by_an_adjustment_run_to_convergence():
     assert report.final_cost < report.initial_cost
     assert straight < 0.2 * bent and straight < 0.005
     assert _aligned_error_m(early, truth) > straight
+
+
+def test_a_final_adjustment_that_breaks_the_fit_to_the_priors_is_undone(monkeypatch):
+    # What exhaustive matching of the small scenario did: the final adjustment, pulled by false matches across a
+    # repetitive facade, left the model 40 % out of scale. The model must come back as it was, not as broken.
+    from pathlib import Path
+
+    from swarmscan.geometry import CameraIntrinsics, Pose
+    from swarmscan.recon import sfm
+    from swarmscan.recon.bundle import BundleReport
+    from swarmscan.recon.config import ReconConfig
+    from swarmscan.recon.inputs import ImageRecord, ImageSet
+
+    pts, cams, rng = _scene(n_cams=14)
+    rec = _model(pts, cams, range(14), rng, noise_px=0.1)
+    K = CameraIntrinsics(320.0, 320.0, 320.0, 240.0, 640, 480)
+    images = ImageSet(Path("/nonexistent"), tuple(
+        ImageRecord(name=f"im{i:03d}.jpg", path=Path(f"/nonexistent/{i}.jpg"), camera_key="drone:d0", intrinsics=K,
+                    intrinsics_known=True, T_world_cam_prior=Pose(cams[i][0].T, cams[i][1]), pos_std_m=0.05,
+                    drone_id="d0", seq=i, t_s=float(i)) for i in range(14)), "run")
+    before = _centres(rec)
+
+    def folding_adjustment(model, *args, **kwargs):
+        _bend(model, 20.0)  # metres: far beyond the priors (floored at min_prior_std_m)
+        return BundleReport(3, 0.0, 1.0, 0.5, True, 0.1)
+
+    monkeypatch.setattr(sfm, "bundle_adjust", folding_adjustment)
+    models = [rec]
+    reports = sfm._final_bundle_adjustment(models, images, ReconConfig(), use_priors=True)
+    assert reports[0]["reverted"]
+    after = _centres(models[0])
+    assert max(np.linalg.norm(after[n] - before[n]) for n in before) < 1e-6

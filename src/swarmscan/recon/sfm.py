@@ -419,17 +419,25 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
 
 def _final_bundle_adjustment(models: list, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> list[dict]:
     """Each kept model adjusted to convergence (``recon/bundle.py`` says why), then placed again by its
-    similarity to the priors: the adjustment holds three points' gauge, not the mission frame. Returns the
-    adjustments' reports."""
+    similarity to the priors: the adjustment holds three points' gauge, not the mission frame. A model that no
+    longer fits its priors after the adjustment is put back as it was (false matches that the mapper had kept
+    down, across a repetitive facade, pulled such a model out of scale: exhaustive matching of the small
+    scenario, 40 % scale error). Returns the adjustments' reports (``reverted`` set for those put back)."""
+    pycolmap = import_pycolmap()
     m = cfg.mapping
     reports = []
-    for rec in models:
-        reports.append(bundle_adjust(rec, [], refine_intrinsics(images, cfg), cfg.num_threads,
-                                     m.final_ba_loss_scale_px, m.final_ba_max_iterations,
-                                     m.final_ba_function_tolerance).to_dict())
+    for k, rec in enumerate(models):
+        before = pycolmap.Reconstruction(rec) if use_priors else None
+        report = bundle_adjust(rec, [], refine_intrinsics(images, cfg), cfg.num_threads,
+                               m.final_ba_loss_scale_px, m.final_ba_max_iterations,
+                               m.final_ba_function_tolerance).to_dict()
+        report["reverted"] = False
         if use_priors and not align_to_priors(rec, images, cfg):
-            log.warning("mapping: after the final adjustment a model of %d images no longer aligns to its priors",
-                        rec.num_reg_images())
+            log.warning("mapping: after the final adjustment a model of %d images no longer fits its priors: "
+                        "kept as it was before it", rec.num_reg_images())
+            models[k] = before
+            report["reverted"] = True
+        reports.append(report)
     return reports
 
 
