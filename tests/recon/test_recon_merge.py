@@ -80,6 +80,35 @@ def test_disagreeing_models_are_not_merged():
     assert len(merged) == 2 and reports == []
 
 
+def test_a_disputed_shared_image_is_dropped_and_the_rest_merge():
+    # Three shared images, one of them registered wrongly in the smaller model (40 cm off, resting on few of its
+    # points): the merge drops it from there and goes on with the two the models agree about.
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 8), rng)
+    b = _model(pts, cams, range(5, 12), rng)
+    im = b.images[7 + 1]
+    for k, p2 in enumerate(im.points2D):
+        if p2.has_point3D() and k % 2:
+            b.delete_observation(7 + 1, k)
+    R = im.cam_from_world().rotation.matrix()
+    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
+                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
+    assert len(merged) == 1 and len(reports) == 1
+    assert sorted(reports[0].shared_images) == ["im005.jpg", "im006.jpg"]
+    assert max(reports[0].camera_residuals_m) < 0.01
+    model = merged[0]
+    assert model.num_reg_images() == 12
+    got = np.array([_centres(model)[f"im{i:03d}.jpg"] for i in range(12)])
+    true = np.array([c for _, c in cams])
+    to_truth = pycolmap.estimate_sim3d(got, true)
+    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    assert err[7] < 0.01  # the larger model's registration of the disputed image stands
+    # without the rule the models stay apart
+    apart, _ = merge_models([a, b], MergeConfig(drop_disputed_images=False), pose_priors=[])
+    assert len(apart) == 2
+
+
 def test_models_without_shared_images_are_bridged_by_their_matches():
     pts, cams, rng = _scene()
     a = _model(pts, cams, range(0, 7), rng)

@@ -63,6 +63,9 @@ class MergeConfig:
     max_camera_residual_deg: float = 2.0
     """The merge is refused when any shared camera's orientations in the two models differ by more than this
     after the similarity, degrees."""
+    drop_disputed_images: bool = True
+    """When the shared cameras disagree, drop each disputed image from the model where it observes fewer 3D
+    points and try again (with bridging if too few shared images remain), rather than keep the models apart."""
     point_merge_depth_ratio: float = 0.02
     """A source point is fused with the target point seen by the same keypoint of a shared image when they lie
     within this fraction of the median scene depth after the similarity; farther, the source point keeps

@@ -297,7 +297,12 @@ def merge_into(tgt, src, sim, point_merge_dist: float):
         if not merged.exists_camera(cid):
             merged.add_camera_with_trivial_rig(cam)
     for iid, im in moved.images.items():
-        if not im.has_pose or merged.exists_image(iid):
+        if not im.has_pose or (merged.exists_image(iid) and merged.images[iid].has_pose):
+            continue
+        if merged.exists_image(iid):  # dropped from the target as disputed: the source's registration stands
+            fid = merged.images[iid].frame_id
+            merged.frame(fid).rig_from_world = im.cam_from_world()
+            merged.register_frame(fid)
             continue
         if im.frame_id != iid:  # pragma: no cover - single-camera rigs: frame id = image id
             raise ReconstructionError(f"merge: image {im.name} is not in a trivial frame; rigs are not merged")
@@ -366,6 +371,35 @@ def _bridged_pair(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: Mer
     return ext_t if ext_t is not None else tgt, ext_s if ext_s is not None else src, into_t + into_s
 
 
+def _without_disputed(tgt, src, rep: MergeReport, cfg: MergeConfig):
+    """Copies of both models, each shared image the two disagree about (``rep``'s camera residuals beyond the
+    merge limits) deregistered from the model where it observes fewer 3D points (a wrong registration rests
+    on few); None when the models agree about every shared image.
+
+    Why: one wrong registration among the shared images (a side facade's corner view placed 2.3 m and 33 deg
+    off in the larger model, its twin agreeing to 6 mm) kept the whole part apart, and left unplaced by the
+    others it stayed where its drifted priors put it."""
+    import pycolmap
+
+    depth = _median_depth(tgt)
+    bad = [name for name, p, a in zip(rep.shared_images, rep.camera_residuals_m, rep.camera_residuals_deg,
+                                      strict=True)
+           if p > cfg.max_camera_residual_depth_ratio * depth or a > cfg.max_camera_residual_deg]
+    if not bad:
+        return None
+    tgt2, src2 = pycolmap.Reconstruction(tgt), pycolmap.Reconstruction(src)
+    t_ids = {im.name: iid for iid, im in tgt2.images.items()}
+    s_ids = {im.name: iid for iid, im in src2.images.items()}
+    for name in bad:
+        it, js = t_ids[name], s_ids[name]
+        n_t, n_s = tgt2.images[it].num_points3D, src2.images[js].num_points3D
+        loser, iid = (tgt2, it) if n_t < n_s else (src2, js)
+        loser.deregister_frame(loser.images[iid].frame_id)
+        log.info("merge: the models disagree about %s (it sees %d and %d points in them); dropped from the %s",
+                 name, n_t, n_s, "larger" if loser is tgt2 else "smaller")
+    return tgt2, src2
+
+
 def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intrinsics: bool = False,
                  num_threads: int = 1, matches: dict | None = None) -> tuple[list, list[MergeReport]]:
     """Greedily merge models that share images, largest first; returns the models (merged ones replaced by
@@ -389,8 +423,13 @@ def merge_models(models: list, cfg: MergeConfig, pose_priors: list, refine_intri
             for k, src in enumerate(remaining):
                 base, other, bridged = tgt, src, []
                 sim, rep = estimate_similarity(tgt, src, cfg)
+                if sim is None and rep is not None and cfg.drop_disputed_images:
+                    cleaned = _without_disputed(tgt, src, rep, cfg)
+                    if cleaned is not None:
+                        base, other = cleaned
+                        sim, rep = estimate_similarity(base, other, cfg)
                 if sim is None and rep is None and matches and cfg.min_bridge_matches > 0:
-                    base, other, bridged = _bridged_pair(tgt, src, matches, cfg)
+                    base, other, bridged = _bridged_pair(base, other, matches, cfg)
                     if bridged:
                         sim, rep = estimate_similarity(base, other, cfg)
                 if sim is None:
