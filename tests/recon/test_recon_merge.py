@@ -137,6 +137,27 @@ def test_models_without_shared_images_are_bridged_by_their_matches():
     assert len(merged) == 2 and reports == []
 
 
+def test_a_disputed_image_left_with_one_shared_image_is_bridged_without_coming_back():
+    # Two shared images, one disputed (wrong in the smaller model): one shared image is left, so bridging must
+    # find the second; the dropped image exists, unregistered, in the model it was dropped from and is not
+    # registered into it again (that is what the models disagreed about).
+    pts, cams, rng = _scene()
+    a = _model(pts, cams, range(0, 8), rng)
+    b = _model(pts, cams, range(6, 12), rng)
+    im = b.images[7 + 1]
+    for k, p2 in enumerate(im.points2D):
+        if p2.has_point3D() and k % 2:
+            b.delete_observation(7 + 1, k)
+    R = im.cam_from_world().rotation.matrix()
+    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
+                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    matches = {**_pair_matches(pts, cams, 5, 8), **_pair_matches(pts, cams, 7, 8)}
+    merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[], matches=matches)
+    assert len(merged) == 1 and len(reports) == 1
+    assert "im007.jpg" not in reports[0].bridged_images and reports[0].bridged_images
+    assert merged[0].num_reg_images() == 12
+
+
 def _pair_matches(pts, cams, i: int, j: int) -> dict:
     """The verified matches of one image pair (image ids = index + 1), as the database would hold them."""
     vi, vj = _visible(pts, cams, i)[0], _visible(pts, cams, j)[0]

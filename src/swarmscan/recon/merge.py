@@ -252,7 +252,7 @@ def bridge_images(tgt, src, matches: dict[tuple[int, int], np.ndarray], cfg: Mer
     found = []
     for iid in src.reg_image_ids():
         iid = int(iid)
-        if iid in tgt_reg:
+        if iid in tgt_reg or tgt.exists_image(iid):  # unregistered there: dropped as disputed, not to come back
             continue
         corr = _pnp_links(tgt, src, iid, tgt_reg, matches)
         if len(corr) < cfg.min_bridge_matches:
