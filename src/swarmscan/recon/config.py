@@ -70,13 +70,15 @@ class MergeConfig:
     """A source point is fused with the target point seen by the same keypoint of a shared image when they lie
     within this fraction of the median scene depth after the similarity; farther, the source point keeps
     only its other observations."""
-    min_bridge_matches: int = 15
+    min_bridge_matches: int = 12
     """Models that share too few registered images: an image of either model is registered into the other (PnP)
     when at least this many of its keypoints are verified matches of the other model's 3D points and as many are
-    PnP inliers (0: no bridging). 15, not 30: on the small scenario the right facade's model is reached by one
-    image each way round the back corner, with 34 and 18 inliers; a wrong registration at so few inliers is
-    caught by the shared cameras' agreement after the similarity (the left facade's 10-inlier candidates
-    disagreed by metres and were refused)."""
+    PnP inliers (0: no bridging). Low because round a building corner the links are few: on the small scenario
+    the right facade's model is reached by one image each way round the back corner (34 and 18 inliers), on
+    paper-sides the right facade's by its two corner views (22 and 14 inliers; with 15 it stayed apart, placed
+    by its drifted priors). A wrong registration at so few inliers is caught by the shared cameras' agreement
+    after the similarity (the small scenario's left facade's 10-inlier candidates disagreed by metres and were
+    refused)."""
     ba_prior_std_factor: float = 10.0
     """The merged model's bundle adjustment holds each camera to its position prior with the prior's standard
     deviation times this. Loose because a part tied by a few images round a corner is otherwise turned about
