@@ -19,6 +19,15 @@ def _random_sim3(seed: int = 3):
     return pycolmap.Sim3d(1.7, pycolmap.Rotation3d(q / np.linalg.norm(q)), rng.normal(0, 5, 3))
 
 
+def _shape_errors(model, cams) -> tuple[np.ndarray, object]:
+    """Each of the 12 cameras' distance to the truth after the best similarity, and that similarity."""
+    got = np.array([_centres(model)[f"im{i:03d}.jpg"] for i in range(12)])
+    true = np.array([c for _, c in cams])
+    to_truth = pycolmap.estimate_sim3d(got, true)
+    return np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true,
+                          axis=1), to_truth
+
+
 def test_models_sharing_two_images_merge_onto_the_truth():
     pts, cams, rng = _scene()
     a = _model(pts, cams, range(0, 8), rng)  # images 6 and 7 are in both models; the first is the larger
@@ -33,11 +42,8 @@ def test_models_sharing_two_images_merge_onto_the_truth():
     assert max(rep.camera_residuals_m) < 0.01 and max(rep.camera_residuals_deg) < 0.2
     model = merged[0]
     assert model.num_reg_images() == 12
-    got = np.array([_centres(model)[f"im{i:03d}.jpg"] for i in range(12)])
-    true = np.array([c for _, c in cams])
     # without priors the bundle adjustment may move the whole model (gauge); its shape must be the truth's
-    to_truth = pycolmap.estimate_sim3d(got, true)
-    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    err, to_truth = _shape_errors(model, cams)
     assert err.max() < 0.01  # metres, on a 4 m scene
     assert to_truth.scale == pytest.approx(1.0, abs=0.03)
     assert model.compute_mean_reprojection_error() < 0.5
@@ -67,15 +73,24 @@ def test_models_without_shared_images_stay_apart():
     assert all(np.allclose(before[n], after[n]) for n in before)
 
 
+def _misregister(rec, cams, i: int, thin: bool = False) -> None:
+    """Image ``i`` of ``rec`` registered wrongly: 40 cm above its true place (its points stay); with ``thin``
+    resting on half of its points only (a wrong registration rests on few)."""
+    im = rec.images[i + 1]
+    if thin:
+        for k, p2 in enumerate(im.points2D):
+            if p2.has_point3D() and k % 2:
+                rec.delete_observation(i + 1, k)
+    R = im.cam_from_world().rotation.matrix()
+    rec.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
+                                                                            -R @ (cams[i][1] + [0, 0, 0.4])))
+
+
 def test_disagreeing_models_are_not_merged():
     pts, cams, rng = _scene()
     a = _model(pts, cams, range(0, 8), rng)
     b = _model(pts, cams, range(6, 12), rng)
-    # one of the two shared images is registered wrongly in the second model: 40 cm off its points
-    im = b.images[7 + 1]
-    R = im.cam_from_world().rotation.matrix()
-    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
-                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    _misregister(b, cams, 7)  # one of the two shared images is registered wrongly in the second model
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
     assert len(merged) == 2 and reports == []
 
@@ -86,23 +101,14 @@ def test_a_disputed_shared_image_is_dropped_and_the_rest_merge():
     pts, cams, rng = _scene()
     a = _model(pts, cams, range(0, 8), rng)
     b = _model(pts, cams, range(5, 12), rng)
-    im = b.images[7 + 1]
-    for k, p2 in enumerate(im.points2D):
-        if p2.has_point3D() and k % 2:
-            b.delete_observation(7 + 1, k)
-    R = im.cam_from_world().rotation.matrix()
-    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
-                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    _misregister(b, cams, 7, thin=True)
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
     assert len(merged) == 1 and len(reports) == 1
     assert sorted(reports[0].shared_images) == ["im005.jpg", "im006.jpg"]
     assert max(reports[0].camera_residuals_m) < 0.01
     model = merged[0]
     assert model.num_reg_images() == 12
-    got = np.array([_centres(model)[f"im{i:03d}.jpg"] for i in range(12)])
-    true = np.array([c for _, c in cams])
-    to_truth = pycolmap.estimate_sim3d(got, true)
-    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    err, to_truth = _shape_errors(model, cams)
     assert err[7] < 0.01  # the larger model's registration of the disputed image stands
     # without the rule the models stay apart
     apart, _ = merge_models([a, b], MergeConfig(drop_disputed_images=False), pose_priors=[])
@@ -127,10 +133,7 @@ def test_models_without_shared_images_are_bridged_by_their_matches():
     rep = reports[0]
     assert len(rep.bridged_images) >= 2 and set(rep.bridged_images) == set(rep.shared_images)
     assert max(rep.camera_residuals_m) < 0.02
-    got = np.array([_centres(merged[0])[f"im{i:03d}.jpg"] for i in range(12)])
-    true = np.array([c for _, c in cams])
-    to_truth = pycolmap.estimate_sim3d(got, true)
-    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    err, to_truth = _shape_errors(merged[0], cams)
     assert err.max() < 0.02
     # without the matches they stay apart
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[])
@@ -144,13 +147,7 @@ def test_a_disputed_image_left_with_one_shared_image_is_bridged_without_coming_b
     pts, cams, rng = _scene()
     a = _model(pts, cams, range(0, 8), rng)
     b = _model(pts, cams, range(6, 12), rng)
-    im = b.images[7 + 1]
-    for k, p2 in enumerate(im.points2D):
-        if p2.has_point3D() and k % 2:
-            b.delete_observation(7 + 1, k)
-    R = im.cam_from_world().rotation.matrix()
-    b.frame(im.frame_id).set_cam_from_world(im.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R),
-                                                                          -R @ (cams[7][1] + [0, 0, 0.4])))
+    _misregister(b, cams, 7, thin=True)
     matches = {**_pair_matches(pts, cams, 5, 8), **_pair_matches(pts, cams, 7, 8)}
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[], matches=matches)
     assert len(merged) == 1 and len(reports) == 1
@@ -176,10 +173,7 @@ def test_models_seen_from_one_image_pair_are_bridged_both_ways():
     merged, reports = merge_models([a, b], MergeConfig(), pose_priors=[], matches=matches)
     assert len(merged) == 1 and len(reports) == 1
     assert sorted(reports[0].bridged_images) == ["im006.jpg", "im007.jpg"]
-    got = np.array([_centres(merged[0])[f"im{i:03d}.jpg"] for i in range(12)])
-    true = np.array([c for _, c in cams])
-    to_truth = pycolmap.estimate_sim3d(got, true)
-    err = np.linalg.norm(got @ (to_truth.scale * to_truth.rotation.matrix()).T + to_truth.translation - true, axis=1)
+    err, to_truth = _shape_errors(merged[0], cams)
     assert err.max() < 0.02
 
 
