@@ -23,6 +23,10 @@ most ~1.1 cores): 3 drones kept up (RTF 0.998-0.999, p95 latency 98 ms synchroni
 0.6 cores); 6 and 10 drones did not (RTF 0.84-0.87 and 0.55-0.58, the center holding ~1.1 cores). The
 whole center costs 49-56 frames per CPU-second (localizer 54-77; the event-loop part ~0.1 cores at any N),
 i.e. ~0.19 cores per drone at 10 frames/s: about 10 drones would need both cores entirely, 6 about 1.2.
+Again on a quiet machine (load ~1), staggered: 3 and 6 drones kept up (p95 21 / 28 ms, 0.6 / 1.2 cores); 10
+kept up in throughput with OpenCV at one thread per call (the center's default now; RTF 0.975, 1.65-1.70 cores,
+p95 128 / 274 ms in two runs: above a frame period), not always with OpenCV's own pool (p95 454 ms in one run,
+lag growing in another).
 """
 
 from __future__ import annotations

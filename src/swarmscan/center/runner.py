@@ -69,6 +69,12 @@ class CenterConfig:
     localizer_threads: bool = True
     """Run each drone's localizer in a worker thread so that several drones use several cores (OpenCV
     releases the GIL); the results do not depend on it."""
+    opencv_threads: int | None = 1
+    """OpenCV's own threads per call while the localizers run in worker threads (process-wide; None: leave
+    OpenCV's default). One, because the drones already fill the cores and OpenCV's pool on top of them only
+    oversubscribes: 10 drones at 10 frames/s replayed on 2 cores (`bench/bench_center_realtime.py`, quiet
+    machine), p95 latency 128 and 274 ms in two runs with 1, 454 and 1432 ms with the default (the last one
+    falling behind)."""
 
 
 @dataclass
@@ -477,6 +483,10 @@ class MissionRunner:
             self.on_stored(frame)
 
     async def run(self) -> MissionResult:
+        if self.config.localizer_threads and self.config.opencv_threads is not None:
+            import cv2
+
+            cv2.setNumThreads(int(self.config.opencv_threads))
         t0 = time.perf_counter()
         self.events.emit(0.0, "", "mission_start", f"flying {len(self.pilots)} drones")
         logs = await asyncio.gather(*(p.fly() for p in self.pilots))
