@@ -193,17 +193,26 @@ class PairDisparity:
         """Depth change (same units as z) of one pixel of disparity at rectified depth ``z``."""
         return z * z / (self.f * self.baseline_m)
 
+    def _grid(self, pts: np.ndarray, partner: bool = False) -> tuple[np.ndarray, ...]:
+        """Rectified depth (N,) of world points (N, 3), their grid column and row and, with ``partner``, their
+        column in the partner's rectified image (float32, unrounded; meaningless where the depth is not
+        positive). Without ``partner`` the last is None: :meth:`lookup` is the consistency check's inner loop."""
+        p = (np.asarray(pts, np.float32) - self.centre.astype(np.float32)) @ self.R_rect_world.T.astype(np.float32)
+        z = p[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (self.f / self.stride) / z
+            c = p[:, 0] * s + self.cx / self.stride
+            r = p[:, 1] * s + self.cy / self.stride
+            c_partner = (p[:, 0] - np.float32(self.baseline_m)) * s + self.cx / self.stride if partner else None
+        return z, c, r, c_partner
+
     def lookup(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rectified depth of world points (N, 3) and the depth this pair measured along the same grid pixel
         (NaN where the point is behind, outside the grid or has no match). float32: this is the inner loop of
         the consistency check."""
-        p = (np.asarray(pts, np.float32) - self.centre.astype(np.float32)) @ self.R_rect_world.T.astype(np.float32)
-        z = p[:, 2]
+        z, c, r, _ = self._grid(pts)
+        c, r = np.rint(c), np.rint(r)
         h, w = self.disp16.shape
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = (self.f / self.stride) / z
-            c = np.rint(p[:, 0] * s + self.cx / self.stride)
-            r = np.rint(p[:, 1] * s + self.cy / self.stride)
         inside = (z > 1e-6) & (c >= 0) & (c < w) & (r >= 0) & (r < h)
         idx = np.where(inside, r * w + c, 0).astype(np.int64)
         d16 = self.disp16.ravel()[idx]
@@ -215,14 +224,8 @@ class PairDisparity:
     def measurable(self, pts: np.ndarray) -> np.ndarray:
         """Mask (N,) of world points inside both of this pair's rectified views and in front of them: those the
         pair could have measured, whether or not it found a match there."""
-        p = (np.asarray(pts, np.float32) - self.centre.astype(np.float32)) @ self.R_rect_world.T.astype(np.float32)
-        z = p[:, 2]
+        z, c, r, c_partner = self._grid(pts, partner=True)
         h, w = self.disp16.shape
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = (self.f / self.stride) / z
-            c = p[:, 0] * s + self.cx / self.stride
-            c_partner = (p[:, 0] - np.float32(self.baseline_m)) * s + self.cx / self.stride
-            r = p[:, 1] * s + self.cy / self.stride
         ok = (z > 1e-6) & (c >= 0) & (c < w) & (c_partner >= 0) & (c_partner < w) & (r >= 0) & (r < h)
         rr = np.where(ok, r, 0).astype(np.int64)
         if self.seen_ref is not None:
