@@ -419,10 +419,11 @@ def run_mapping(images: ImageSet, db_path: Path, model_dir: Path, cfg: ReconConf
 
 def _final_bundle_adjustment(models: list, images: ImageSet, cfg: ReconConfig, use_priors: bool) -> list[dict]:
     """Each kept model adjusted to convergence (``recon/bundle.py`` says why), then placed again by its
-    similarity to the priors: the adjustment holds three points' gauge, not the mission frame. A model that no
-    longer fits its priors after the adjustment is put back as it was (false matches that the mapper had kept
-    down, across a repetitive facade, pulled such a model out of scale: exhaustive matching of the small
-    scenario, 40 % scale error). Returns the adjustments' reports (``reverted`` set for those put back)."""
+    similarity to the priors: the adjustment holds three points' gauge, not the mission frame. A model that
+    does not fit its priors after the adjustment is put back as it was: the adjustment must not leave a model
+    worse than the mapper did (exhaustive matching on the small scenario gives a model resting on false matches
+    across the repetitive facades, 39 % out of scale, which the adjustment pulled a little further). Returns
+    the adjustments' reports (``reverted`` set for those put back)."""
     pycolmap = import_pycolmap()
     m = cfg.mapping
     reports = []
