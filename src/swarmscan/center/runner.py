@@ -74,7 +74,7 @@ class CenterConfig:
     OpenCV's default). One, because the drones already fill the cores and OpenCV's pool on top of them only
     oversubscribes: 10 drones at 10 frames/s replayed on 2 cores (`bench/bench_center_realtime.py`, quiet
     machine), p95 latency 128 and 274 ms in two runs with 1, 454 and 1432 ms with the default (the last one
-    falling behind)."""
+    falling behind). The flights do not change (small scenario: the same trajectories to the last digit)."""
 
 
 @dataclass
