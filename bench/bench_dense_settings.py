@@ -14,7 +14,8 @@ Measured 2026-12-15 on the paper scenario (paper10, loaded machine, by the one-o
 baseline ratio 0.9 / 1.1 / 1.4: completeness at 5 cm of the seen surface 77.2 / 82.2 / 82.2 %; Poisson depth
 10 / 11 / 12 (with 1.1): the mesh 72.2 / 77.7 / 79.6 %. On `small` (runs/demo, this script, 5.4 min): baseline 0.9 /
 1.1: the cloud 78.9 / 82.2 % of the whole building (81.6 / 85.1 % of the seen surface); depth 10 / 11: the mesh
-81.9 / 83.5 %.
+81.9 / 83.5 %. (Both before the dense stage kept single-pair points and the evaluation dropped buried
+faces: with those, `small` is at 91.0 % for the cloud, 92.4 % for the mesh.)
 """
 
 from __future__ import annotations

@@ -385,7 +385,7 @@ def _agreeing_fraction(pb: PairDisparity, pts: np.ndarray, cfg: DenseConfig) -> 
 
 
 def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, depth_m: float,
-                          cfg: DenseConfig) -> np.ndarray:
+                          cfg: DenseConfig, centres: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """Mask (N,) of pair ``a``'s points (N, 3) that some other pair could have measured: inside both of its
     views and not hidden behind the surface it measured there (a roof pair's frustum holds the side walls'
     ground floor, behind the roof). Only pairs looking the same way (axes within twice ``max_pair_angle_deg``)
@@ -395,11 +395,11 @@ def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, d
     seen = np.zeros(len(pts), bool)
     if len(pts) == 0:
         return seen
-    centre, axis = pairs[a].centre, pairs[a].R_rect_world[2]
     cos_max = np.cos(np.radians(min(89.0, 2.0 * cfg.max_pair_angle_deg)))
-    for b, pb in enumerate(pairs):
-        if b == a or np.linalg.norm(pb.centre - centre) > 3.0 * depth_m or pb.R_rect_world[2] @ axis < cos_max:
-            continue
+    near = (np.linalg.norm(centres - centres[a], axis=1) <= 3.0 * depth_m) & (axes @ axes[a] >= cos_max)
+    near[a] = False
+    for b in np.flatnonzero(near):
+        pb = pairs[b]
         todo = np.flatnonzero(~seen)
         if len(todo) == 0:
             break
@@ -426,6 +426,8 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
     of all confirming pairs, which averages out the independent disparity noise.
     """
     n = len(pairs)
+    centres = np.array([pb.centre for pb in pairs]).reshape(-1, 3)
+    axes = np.array([pb.R_rect_world[2] for pb in pairs]).reshape(-1, 3)  # the pairs' viewing directions
     probe = [pts[:: max(1, len(pts) // 200)] for pts in points]
     for a in range(n):
         pa, pts = pairs[a], points[a]
@@ -457,7 +459,8 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
         keep = support >= cfg.min_views
         if cfg.keep_unverifiable and not keep.all():
             alone = np.flatnonzero(~keep)
-            keep[alone[~_measurable_by_others(pairs, a, pts[alone], float(np.median(z_a)), cfg)]] = True
+            keep[alone[~_measurable_by_others(pairs, a, pts[alone], float(np.median(z_a)), cfg,
+                                                              centres, axes)]] = True
         # Depth change along q's ray ~ along p's ray: the pairs' axes are within max_pair_angle_deg.
         z_new = z_a + dz_sum / w_sum
         ray = pts - pa.centre

@@ -158,6 +158,14 @@ def _camera_residuals(tgt, src, shared: list[int], sim) -> tuple[list[float], li
     return pos, ang
 
 
+def _disputed(rep: MergeReport, depth: float, cfg: MergeConfig) -> list[bool]:
+    """Per shared image of ``rep``: do the two models disagree about it (its camera farther from its twin after
+    the similarity than ``max_camera_residual_depth_ratio`` of the scene depth, or turned more than
+    ``max_camera_residual_deg``)?"""
+    return [p > cfg.max_camera_residual_depth_ratio * depth or a > cfg.max_camera_residual_deg
+            for p, a in zip(rep.camera_residuals_m, rep.camera_residuals_deg, strict=True)]
+
+
 def estimate_similarity(tgt, src, cfg: MergeConfig):
     """Similarity target-from-source from what the models share, with its report; None when they share too
     little or do not agree (then they stay apart)."""
@@ -195,7 +203,7 @@ def estimate_similarity(tgt, src, cfg: MergeConfig):
         log.warning("merge: only %d of %d correspondences agree on a similarity; models kept apart", inliers,
                     len(common.src) + len(shared))
         return None, report
-    if max(pos) > cfg.max_camera_residual_depth_ratio * depth or max(ang) > cfg.max_camera_residual_deg:
+    if any(_disputed(report, depth, cfg)):
         log.warning("merge: the shared cameras disagree after the similarity (worst %.3f m, %.2f deg; limits "
                     "%.3f m, %.2f deg); models kept apart", max(pos), max(ang),
                     cfg.max_camera_residual_depth_ratio * depth, cfg.max_camera_residual_deg)
@@ -382,9 +390,7 @@ def _without_disputed(tgt, src, rep: MergeReport, cfg: MergeConfig):
     import pycolmap
 
     depth = _median_depth(tgt)
-    bad = [name for name, p, a in zip(rep.shared_images, rep.camera_residuals_m, rep.camera_residuals_deg,
-                                      strict=True)
-           if p > cfg.max_camera_residual_depth_ratio * depth or a > cfg.max_camera_residual_deg]
+    bad = [name for name, off in zip(rep.shared_images, _disputed(rep, depth, cfg), strict=True) if off]
     if not bad:
         return None
     tgt2, src2 = pycolmap.Reconstruction(tgt), pycolmap.Reconstruction(src)
