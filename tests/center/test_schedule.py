@@ -122,3 +122,59 @@ def test_trimming_keeps_each_kept_waypoints_planned_time():
     # x clipped at 6: waypoints 2 and 3 collapse onto 1's neighbour at x=6, and 4 rises there
     assert np.allclose(tp.positions[:, 0], [0, 5, 6, 6])
     assert np.allclose(tp.plan_t_s, [0.0, 5.0, 12.0, 16.0])  # the merged point: the later of its times
+
+
+def _fly_in_turns(order: list[str]) -> list[tuple]:
+    """The trimmed two-drone flight of ``_fly``, but as the center's pilots run it: within each tick every drone in
+    turn publishes its progress, decides and moves (the order is which localizer thread finished first). Returns
+    every tick's (positions, waiting)."""
+    fc = FollowerConfig(speed_mps=1.0)
+    a_pts = np.array([[0, 0, 5], [0, 40, 5], [20, 40, 5]], float)
+    b_pts = np.array([[0, 60, 5], [0, 60, 5], [0, 0, 5]], float)
+    fol = {"a": WaypointFollower(a_pts, np.zeros(3), np.zeros(3), ["front"] * 3, np.zeros(3, bool), fc,
+                                 plan_t_s=np.array([0.0, 40.0, 60.0])),
+           "b": WaypointFollower(b_pts, np.zeros(3), np.zeros(3), ["front"] * 3, np.zeros(3, bool), fc,
+                                 plan_t_s=np.array([0.0, 60.0, 120.0]))}
+    air = {"a": Box3([-1, -1, 0], [21, 41, 10]), "b": Box3([-31, 0, 0], [1, 61, 10])}
+    keeper = ScheduleKeeper(air, ScheduleConfig())
+    mon = SafetyMonitor(air, SafetyConfig(min_separation_m=3.0), ["a", "b"])
+    pos = {"a": a_pts[0].copy(), "b": b_pts[0].copy()}
+    history = []
+    for k in range(2000):
+        t = 0.1 * k
+        for d in order:
+            f = fol[d]
+            if f.done:
+                keeper.retire(d, t)
+                mon.retire(d, t)
+                continue
+            prog = f.progress_s(pos[d])
+            keeper.update(d, prog, t_s=t)
+            mon.update_position(d, pos[d], pos_std_m=0.1, progress_s=prog, t_s=t)
+            cmd, _ = f.update(pos[d], 0.0)
+            if keeper.wait_for(d, t) is None and mon.judge(d, 0.9, False, t_s=t).action == "go":
+                pos[d] = pos[d] + cmd.v_flu_mps * 0.1
+        history.append((pos["a"].round(9).tolist(), pos["b"].round(9).tolist(), sorted(keeper.waiting)))
+        if all(f.done for f in fol.values()):
+            break
+    return history
+
+
+def test_decisions_do_not_depend_on_which_pilot_runs_first():
+    ab, ba = _fly_in_turns(["a", "b"]), _fly_in_turns(["b", "a"])
+    assert any(w for *_, w in ab)  # b did wait for a: the neighbours' states were read
+    assert ab == ba
+
+
+def test_a_neighbour_is_seen_as_it_was_before_ones_own_frame_time():
+    air = {"a": Box3([0, 0, 0], [10, 10, 10]), "b": Box3([0, 0, 0], [10, 10, 10])}
+    mon = SafetyMonitor(air, SafetyConfig(min_separation_m=3.0, uncertainty_sigmas=0.0), ["a", "b"])
+    mon.update_position("a", [5.0, 5, 5], t_s=0.0)
+    mon.update_position("b", [9.0, 5, 5], t_s=0.0)
+    mon.update_position("b", [6.0, 5, 5], t_s=0.2)  # b has already published this tick: 1 m from a
+    assert mon.judge("a", 0.9, False, t_s=0.2).action == "go"  # a still sees b's last tick, 4 m away
+    mon.update_position("a", [5.0, 5, 5], t_s=0.2)
+    assert mon.judge("a", 0.9, False, t_s=0.4).action == "go"  # a is behind (priority): b yields
+    assert mon.judge("b", 0.9, False, t_s=0.4).action == "hold"
+    mon.retire("b", 0.4)
+    assert mon.judge("a", 0.9, False, t_s=0.4).action == "go" and mon.min_separation_m() == np.inf

@@ -190,8 +190,9 @@ class DronePilot:
                 if await self._step(frame, T):
                     break
         finally:
-            self.runner.safety.retire(self.drone_id)
-            self.runner.schedule.retire(self.drone_id)
+            t_last = self.log.t_s[-1] if self.log.t_s else None
+            self.runner.safety.retire(self.drone_id, t_last)
+            self.runner.schedule.retire(self.drone_id, t_last)
             await self.drone.land()
             await self.drone.close()
         self.log.finished = self.follower.done
@@ -211,8 +212,8 @@ class DronePilot:
         safety = self.runner.safety
         progress_s = self.follower.progress_s(p)
         pos_std_m = float(getattr(self.latest, "pos_std_m", np.nan))
-        safety.update_position(self.drone_id, p, pos_std_m=pos_std_m, progress_s=progress_s)
-        self.runner.schedule.update(self.drone_id, progress_s)
+        safety.update_position(self.drone_id, p, pos_std_m=pos_std_m, progress_s=progress_s, t_s=frame.t_s)
+        self.runner.schedule.update(self.drone_id, progress_s, t_s=frame.t_s)
         if cfg.keep_distance and self.follower.keeps_distance():
             d = self.runner.wall_distance(T, self.intrinsics, self.latest, roof_z_m=self.roof_z_m,
                                           wall_segment=self.follower.segment)
@@ -222,10 +223,11 @@ class DronePilot:
                              self.follower.distance_offset_m)
         if cfg.detect_edges:
             self._edges(frame, T)
-        decision = safety.judge(self.drone_id, self.battery_frac, self.returning)
+        decision = safety.judge(self.drone_id, self.battery_frac, self.returning, t_s=frame.t_s)
         if decision.action == "return":
             self.returning = True
-            self.runner.schedule.retire(self.drone_id)  # off the timetable: nobody waits for it, it waits for none
+            # off the timetable: nobody waits for it, it waits for none
+            self.runner.schedule.retire(self.drone_id, frame.t_s)
             self.log.returned_early = decision.reason
             ev.emit(frame.t_s, self.drone_id, "battery_return", f"returning to start: {decision.reason}")
             self.follower.jump_to_segment("return")
@@ -251,7 +253,7 @@ class DronePilot:
         pause, reason = "", ""
         if decision.action in ("hold", "geofence"):
             pause, reason = f"safety_{decision.action}", f"holding: {decision.reason}"
-        elif not self.returning and (lead := self.runner.schedule.wait_for(self.drone_id)) is not None:
+        elif not self.returning and (lead := self.runner.schedule.wait_for(self.drone_id, frame.t_s)) is not None:
             pause, reason = "schedule_wait", f"waiting: {lead[1]:.1f} s ahead of {lead[0]} on the timetable"
         self._account_pause(frame.t_s, pause, reason)
         if pause:

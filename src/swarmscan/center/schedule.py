@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmscan.center.board import PreviousTickBoard
 from swarmscan.geometry import Box3
 
 
@@ -73,34 +74,45 @@ def neighbours(airspaces: dict[str, Box3], distance_m: float) -> dict[str, set[s
 
 
 class ScheduleKeeper:
-    """Keeps every drone's plan progress and tells a drone that is too far ahead of a neighbour to wait."""
+    """Keeps every drone's plan progress and tells a drone that is too far ahead of a neighbour to wait.
+
+    Progress is published with the drone's frame time and a neighbour's is read as it was before one's own
+    frame time (:mod:`swarmscan.center.board`), so the decisions do not depend on which pilot ran first."""
 
     def __init__(self, airspaces: dict[str, Box3], config: ScheduleConfig):
         self.cfg = config
         self.neighbours = neighbours(airspaces, config.neighbour_distance_m)
-        self.progress_s: dict[str, float] = {}
-        self.active: set[str] = set(airspaces)
+        self._board = PreviousTickBoard()
         self.waiting: set[str] = set()
 
-    def update(self, drone_id: str, progress_s: float) -> None:
-        self.progress_s[drone_id] = float(progress_s)
+    @property
+    def progress_s(self) -> dict[str, float]:
+        """The newest progress of every drone, plan seconds."""
+        return {d: self._board.latest(d) for d in self._board.drones()}
 
-    def retire(self, drone_id: str) -> None:
-        """A drone that has landed, or left the plan (returning on low battery), no longer sets the pace."""
-        self.active.discard(drone_id)
+    def update(self, drone_id: str, progress_s: float, t_s: float | None = None) -> None:
+        """Drone ``drone_id`` has reached ``progress_s`` of plan time at its frame time ``t_s``."""
+        self._board.publish(drone_id, t_s, float(progress_s))
+
+    def retire(self, drone_id: str, t_s: float | None = None) -> None:
+        """A drone that has landed, or left the plan (returning on low battery), no longer sets the pace (for
+        reads after ``t_s``)."""
+        self._board.retire(drone_id, t_s)
         self.waiting.discard(drone_id)
 
-    def wait_for(self, drone_id: str) -> tuple[str, float] | None:
-        """The neighbour ``drone_id`` must wait for and by how much it leads it (s), or None to go on."""
-        if not self.cfg.enabled or drone_id not in self.progress_s or drone_id not in self.active:
+    def wait_for(self, drone_id: str, t_s: float | None = None) -> tuple[str, float] | None:
+        """The neighbour ``drone_id`` must wait for at its frame time ``t_s`` and by how much it leads it (s),
+        or None to go on."""
+        mine = self._board.latest(drone_id)
+        if not self.cfg.enabled or mine is None or not self._board.active_at(drone_id, None):
             return None
-        mine = self.progress_s[drone_id]
         limit = self.cfg.resume_lead_s if drone_id in self.waiting else self.cfg.max_lead_s
         worst: tuple[str, float] | None = None
-        for other in self.neighbours.get(drone_id, ()):
-            if other not in self.active or other not in self.progress_s:
+        for other in sorted(self.neighbours.get(drone_id, ())):
+            theirs = self._board.seen_at(other, t_s)
+            if theirs is None or not self._board.active_at(other, t_s):
                 continue
-            lead = mine - self.progress_s[other]
+            lead = mine - theirs
             if lead > limit and (worst is None or lead > worst[1]):
                 worst = (other, lead)
         if worst is None:
