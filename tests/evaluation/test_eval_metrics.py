@@ -159,3 +159,43 @@ def test_faces_buried_in_another_part_are_not_surface():
     keep = ~((np.abs(pts[:, 1]) < 1e-6) & (np.abs(pts[:, 0] - 5.0) < 0.5))
     m = point_cloud_metrics(pts[keep], mesh, cfg, Box3([0, -0.5, 0], [10, 6, 5]))
     assert m["completeness_5cm"] > 0.97
+
+
+def _rot_z_x(deg_z: float, deg_x: float) -> np.ndarray:
+    a, b = np.radians(deg_z), np.radians(deg_x)
+    Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    Rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+    return Rz @ Rx
+
+
+def test_icp_refinement_lays_a_misplaced_cloud_back_on_the_surface(building):
+    from swarmscan.evaluation.registration import Sim3, icp_to_mesh
+
+    mesh, box = building
+    rng = np.random.default_rng(1)
+    truth_pts = sample_surface(mesh, facade_roof_faces(mesh), 400000, seed=5)  # ~2.3 cm apart
+    noisy = truth_pts + rng.normal(0, 0.004, truth_pts.shape)
+    strays = rng.uniform([0, -1, 0], [10, 0, 5], (8000, 3))  # 2 % floating in front of the building
+    off = Sim3(1.004, _rot_z_x(0.3, 0.2), np.array([0.06, -0.04, 0.03]))
+    cloud = off.apply(np.vstack([noisy, strays]))
+    cfg = ReconEvalConfig(max_samples=20000)
+    placed = point_cloud_metrics(np.vstack([noisy, strays]), mesh, cfg, box)  # the best one can do
+    before = point_cloud_metrics(cloud, mesh, cfg, box)
+    T, info = icp_to_mesh(cloud, mesh)
+    after = point_cloud_metrics(T.apply(cloud), mesh, cfg, box)
+    assert "stopped" not in info and len(info["rounds"]) == 3
+    assert before["completeness_2cm"] < 0.5 and before["accuracy_median_m"] > 0.02
+    assert after["completeness_2cm"] > placed["completeness_2cm"] - 0.01 and after["accuracy_median_m"] < 0.005
+    recovered = T.after(off)  # should be the identity
+    assert recovered.rotation_deg() < 0.02 and abs(recovered.scale - 1) < 5e-4
+    assert np.abs(recovered.apply(truth_pts) - truth_pts).max() < 0.01
+
+
+def test_icp_refinement_refuses_a_cloud_nowhere_near_the_truth(building):
+    from swarmscan.evaluation.registration import icp_to_mesh
+
+    mesh, _ = building
+    far = sample_surface(mesh, facade_roof_faces(mesh), 5000, seed=2) + np.array([0.0, 0.0, 30.0])
+    T, info = icp_to_mesh(far, mesh)
+    assert "stopped" in info
+    assert np.allclose(T.apply(far), far)

@@ -72,7 +72,8 @@ def print_tables(result: dict) -> None:
                 t.add_row(f"  model {pm['model']} ({pm['images']} images): mission frame / aligned / scale",
                           f"{pm['mission_frame_median_m'] * 100:.1f} / {pm['aligned_median_m'] * 100:.1f} cm / "
                           f"{pm['scale_error']:.2%}")
-        for label in ("dense", "dense_aligned", "dense_aligned_per_model", "mesh", "mesh_aligned", "sparse"):
+        for label in ("dense", "dense_aligned", "dense_refined", "dense_aligned_per_model", "mesh", "mesh_aligned",
+                      "mesh_refined", "sparse"):
             m = rec.get(label)
             if not m or not m.get("num_points"):
                 continue

@@ -17,7 +17,9 @@
 With ``align``, the dense cloud is also judged after one similarity of all cameras to the truth
 (``dense_aligned``) and, when the flight was reconstructed as several SfM models, after aligning each model
 on its own by its cameras (``dense_aligned_per_model``): a diagnostic of the dense stereo alone, free of how
-the models were placed relative to each other; not a figure of what the system delivers.
+the models were placed relative to each other; not a figure of what the system delivers. ``dense_refined`` and
+``mesh_refined`` are judged after that one similarity is refined by ICP of the dense cloud onto the true surface,
+as Tanks and Temples do (``evaluation/registration.py``): still one transform for the whole model.
 
 Only points inside the building's box (grown by ``crop_margin_m``, higher than ``ground_clearance_m``) are
 judged: the true mesh is the building alone, so ground and neighbours have nothing to be compared with.
@@ -59,6 +61,9 @@ class ReconEvalConfig:
     stereo needs two."""
     align: bool = False
     """Also align the model to the truth (similarity from camera centres) before measuring the points."""
+    refine_alignment: bool = True
+    """With ``align``, also judge the model after that similarity is refined by ICP of the dense cloud onto the
+    true surface (``dense_refined``, ``mesh_refined``): Tanks and Temples' protocol, one similarity still."""
     seed: int = 0
     """Random seed of the subsampling."""
     mesh_sample_spacing_m: float = 0.01
@@ -287,7 +292,9 @@ def _true_poses_by_name(rf: RunFolder, manifest: dict) -> dict[str, Pose]:
 
 
 def _apply_sim3(T: dict, pts: np.ndarray) -> np.ndarray:
-    return T["scale"] * np.asarray(pts, float) @ np.array(T["R"]).T + np.array(T["t"])
+    from swarmscan.evaluation.registration import Sim3
+
+    return Sim3.from_dict(T).apply(pts)
 
 
 def _align_per_model(pts: np.ndarray, dense_summary: Path, model_sim3: dict[str, dict], T_all: dict):
@@ -362,20 +369,49 @@ def evaluate_reconstruction(run_root: Path, recon_root: Path | None = None,
         if names:
             seen = seen_samples(mesh, cfg, [true_by_name[n] for n in names], [intr[n] for n in names], truth)
     clouds = {"dense": paths.fused, "sparse": paths.sparse_ply}
+    T_refined = None
     for label, ply in clouds.items():
         if not ply.exists():
             continue
         pts, _ = read_points_ply(ply)
         result[label] = point_cloud_metrics(pts, mesh, cfg, box, seen, truth)
         if cfg.align and T_align is not None and label == "dense":
-            result[f"{label}_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen, truth)
+            aligned = _apply_sim3(T_align, pts)
+            result[f"{label}_aligned"] = point_cloud_metrics(aligned, mesh, cfg, box, seen, truth)
             per_model = _align_per_model(pts, paths.out.dense / "summary.json", model_sim3, T_align)
             if per_model is not None:
                 result[f"{label}_aligned_per_model"] = point_cloud_metrics(per_model, mesh, cfg, box, seen, truth)
+            if cfg.refine_alignment:
+                T_refined = _refined_alignment(aligned, mesh, box, cfg, T_align, result)
+                if T_refined is not None:
+                    result[f"{label}_refined"] = point_cloud_metrics(T_refined.apply(pts), mesh, cfg, box, seen,
+                                                                     truth)
     if paths.out.model_ply.exists():
         pts = mesh_surface_samples(paths.out.model_ply, box, cfg)
         if len(pts):
             result["mesh"] = point_cloud_metrics(pts, mesh, cfg, box, seen, truth)
             if cfg.align and T_align is not None:
                 result["mesh_aligned"] = point_cloud_metrics(_apply_sim3(T_align, pts), mesh, cfg, box, seen, truth)
+            if T_refined is not None:
+                result["mesh_refined"] = point_cloud_metrics(T_refined.apply(pts), mesh, cfg, box, seen, truth)
     return result
+
+
+def _refined_alignment(aligned: np.ndarray, mesh, box: Box3, cfg: ReconEvalConfig, T_align: dict, result: dict):
+    """The cameras' similarity refined by ICP of the dense cloud (already moved by it) onto the true surface
+    (Tanks and Temples' protocol, see ``evaluation/registration.py``); the composed transform, or None when the
+    refinement had too little to hold on to. What it did goes to ``result["alignment_refinement"]``."""
+    from swarmscan.evaluation.registration import IcpConfig, Sim3, icp_to_mesh
+
+    near = aligned[crop_to_building(aligned, box, cfg.crop_margin_m, cfg.ground_clearance_m)]
+    if len(near) < IcpConfig().min_inliers:
+        return None
+    step, info = icp_to_mesh(near, mesh, IcpConfig(seed=cfg.seed))
+    if "stopped" in info:
+        result["alignment_refinement"] = info
+        return None
+    T = step.after(Sim3.from_dict(T_align))
+    result["alignment_refinement"] = {**info, "sim3": T.to_dict()}
+    log.info("evaluation: the cameras' alignment refined on the surface by %.3f deg, scale %+.4f, points moved "
+             "%.1f cm (median)", info["rotation_deg"], info["scale_change"], info["moved_median_m"] * 100)
+    return T

@@ -35,10 +35,11 @@ def run_demo(scenario, out_dir: Path, options: SimulationOptions | None = None, 
     rec = result.get("reconstruction", result) if isinstance(result, dict) else {}
     if "registered_fraction" in rec:
         lines.append(f"registered images: {rec['registered']}/{rec['images']}")
-    for label in ("dense", "dense_aligned"):
+    frames = {"dense": "mission frame", "dense_aligned": "after the cameras' similarity to the truth",
+              "dense_refined": "that similarity refined on the surface (Tanks and Temples)"}
+    for label, frame in frames.items():
         m = rec.get(label)
         if isinstance(m, dict) and "accuracy_median_m" in m:
-            frame = "mission frame" if label == "dense" else "after a similarity to the truth"
             lines.append(f"model ({frame}): accuracy median {m['accuracy_median_m'] * 100:.1f} cm, "
                          f"completeness {m['completeness_5cm']:.0%} and F-score {m['fscore_5cm']:.2f} at 5 cm")
     lines.append(f"reconstruction: {recon.get('status', 'done') if isinstance(recon, dict) else 'done'}")
