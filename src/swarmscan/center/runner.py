@@ -182,7 +182,7 @@ class DronePilot:
                     self.log.flown_length_est_m += float(np.linalg.norm(T.t - self.log.T_world_cam_est[-1].t))
                 self.log.t_s.append(frame.t_s)
                 self.log.T_world_cam_est.append(T)
-                self.runner.absorb_landmarks(self.drone_id, est)
+                self.runner.absorb_landmarks(self.drone_id, est, frame.t_s)
                 self.latest = est
                 if frame.t_s > self.runner.config.max_mission_s:
                     ev.emit(frame.t_s, self.drone_id, "timeout", "mission time limit reached; landing")
@@ -366,6 +366,7 @@ class MissionRunner:
         self.events = events
         self.store = store
         self.online_map = online_map
+        self._staged_landmarks: list[tuple] = []
         self.on_stored = on_stored
         self.intrinsics = intrinsics
         params = mission.parameters
@@ -398,12 +399,34 @@ class MissionRunner:
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
     # --- shared perception helpers (the online map is one for all drones) ---
-    def absorb_landmarks(self, drone_id: str, estimate) -> None:
-        """Add the landmarks a localizer triangulated in this frame to the shared online map."""
-        xyz = getattr(estimate, "new_points_world", None)
-        if self.online_map is None or xyz is None or not len(xyz):
+    def absorb_landmarks(self, drone_id: str, estimate, t_s: float | None = None) -> None:
+        """Add the landmarks a localizer triangulated in its frame at ``t_s`` to the shared online map.
+
+        They are staged and merged once a drone reaches a later frame time, all of a tick at once in drone
+        order: what a pilot reads of the map at tick k is then everything of the ticks before, whichever pilots
+        ran first in this one (as :mod:`swarmscan.center.board` does for positions); ``t_s`` None merges at once.
+        """
+        if self.online_map is None:
             return
-        self.online_map.add_points(drone_id, xyz, getattr(estimate, "new_points_rgb", None))
+        self.merge_staged_landmarks(t_s)
+        xyz = getattr(estimate, "new_points_world", None)
+        if xyz is None or not len(xyz):
+            return
+        rgb = getattr(estimate, "new_points_rgb", None)
+        if t_s is None:
+            self.online_map.add_points(drone_id, xyz, rgb)
+        else:
+            self._staged_landmarks.append((float(t_s), drone_id, xyz, rgb))
+
+    def merge_staged_landmarks(self, before_t_s: float | None = None) -> None:
+        """Merge the staged landmarks older than ``before_t_s`` (None: all) into the online map, in time and
+        drone order."""
+        due = [e for e in self._staged_landmarks if before_t_s is None or e[0] < before_t_s]
+        if not due:
+            return
+        self._staged_landmarks = [e for e in self._staged_landmarks if not (before_t_s is None or e[0] < before_t_s)]
+        for _t, drone_id, xyz, rgb in sorted(due, key=lambda e: (e[0], e[1])):
+            self.online_map.add_points(drone_id, xyz, rgb)
 
     def wall_distance(self, T_world_cam: Pose, intrinsics: CameraIntrinsics, estimate=None,
                       roof_z_m: float | None = None, wall_segment: str | None = None) -> float | None:
@@ -492,6 +515,8 @@ class MissionRunner:
         t0 = time.perf_counter()
         self.events.emit(0.0, "", "mission_start", f"flying {len(self.pilots)} drones")
         logs = await asyncio.gather(*(p.fly() for p in self.pilots))
+        if self.online_map is not None:
+            self.merge_staged_landmarks()
         wall = time.perf_counter() - t0
         mission_t = max((lg.t_s[-1] for lg in logs if lg.t_s), default=0.0)
         self.events.emit(mission_t, "", "mission_end", f"all drones landed after {mission_t:.1f} s "
