@@ -184,3 +184,38 @@ def test_a_pair_looking_the_other_way_does_not_veto(texture):
     assert back.measurable(p01).mean() > 0.5
     keep = consistent_points([m01, back], [p01, np.zeros((0, 3))], cfg)[0][0]
     assert keep.mean() > 0.9
+
+
+def test_disparity_gradient_of_a_facing_wall_and_of_a_side_face(texture):
+    views = [wall_view(x, texture) for x in (0.0, 1.6)]
+    m01, p01 = _pair(views, 0, 1, DenseConfig())
+    wall_n = np.tile([0.0, -1.0, 0.0], (len(p01), 1))
+    assert np.nanmax(m01.disparity_gradient(p01, wall_n)) < 0.02  # facing the pair: constant disparity
+    # a face perpendicular to the baseline (a pilaster's side) 2 m to the side of the reference camera
+    side = np.array([[2.0, -1.0, 1.5]])
+    g = m01.disparity_gradient(side, np.array([[1.0, 0.0, 0.0]]))
+    assert g[0] == pytest.approx(m01.baseline_m / 2.0, rel=0.02)
+    # the farther the face's plane from the camera, the gentler; a balcony's floor 1 m below likewise steep
+    far = m01.disparity_gradient(np.array([[4.0, -1.0, 1.5]]), np.array([[1.0, 0.0, 0.0]]))
+    assert far[0] == pytest.approx(m01.baseline_m / 4.0, rel=0.02)
+    floor = m01.disparity_gradient(np.array([[0.5, -1.0, 0.5]]), np.array([[0.0, 0.0, 1.0]]))
+    assert floor[0] == pytest.approx(m01.baseline_m / 1.0, rel=0.02)
+
+
+def test_a_pair_the_surface_is_too_slanted_for_does_not_veto(texture):
+    # The strip only pair (0, 1) measured, and a blind pair along the same baseline: on the wall (facing both)
+    # the blind pair vetoes; were the strip a face perpendicular to that baseline, as a pilaster's side is to
+    # the pairs flying along the facade, the blind pair could not have matched it and does not veto.
+    views = [wall_view(x, texture) for x in (0.0, 1.6, 3.2)]
+    cfg = DenseConfig()
+    (m01, p01), (m12, p12) = _pair(views, 0, 1, cfg), _pair(views, 1, 2, cfg)
+    strip = p01[:, 0] < 3.2 - DEPTH - 0.2
+    blind = PairDisparity(m01.R_rect_world, m01.centre + [0.3, 0, 0], m01.f, m01.cx, m01.cy, m01.baseline_m,
+                          m01.stride, np.full_like(m01.disp16, -1), m01.seen_ref, m01.seen_partner)
+    pairs, pts = [m01, m12, blind], [p01, p12, np.zeros((0, 3))]
+    as_wall = [np.tile([0.0, -1.0, 0.0], (len(p), 1)) for p in pts]
+    as_side = [np.tile([1.0, 0.0, 0.0], (len(p), 1)) for p in pts]
+    assert consistent_points(pairs, pts, cfg, as_wall)[0][0][strip].mean() < 0.05
+    assert consistent_points(pairs, pts, cfg, as_side)[0][0][strip].mean() > 0.9
+    off = DenseConfig(max_disparity_gradient=None)
+    assert consistent_points(pairs, pts, off, as_side)[0][0][strip].mean() < 0.05

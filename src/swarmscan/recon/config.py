@@ -171,6 +171,11 @@ class DenseConfig:
     (1 - overlap): at the paper's 50 % a strip of facade is seen by exactly two images, one pair, and
     ``min_views`` alone dropped it whole (the ground floor of the small scenario's side facades, below the
     lowest row's partners from the row above). Where another pair could measure a point, it must agree."""
+    max_disparity_gradient: float | None = 0.5
+    """For that rule, another pair counts as able to measure a point only where the point's surface changes that
+    pair's disparity by at most this many pixels per pixel (``PairDisparity.disparity_gradient``): block matching
+    does not follow a surface steeply slanted to its baseline, so a pilaster's side seen by a pair along the
+    facade (~1 px per px) is no veto. None: every pair that sees the point counts."""
     consistency_px: float = 1.5
     """Two pairs agree on a point when their depths differ by at most this many pixels of disparity (of both
     pairs' depth uncertainty summed): tolerant where stereo is imprecise (short baseline, far), strict where it

@@ -221,9 +221,27 @@ class PairDisparity:
             z_map = np.where(ok, np.float32(16.0 * self.f * self.baseline_m) / d16, np.nan).astype(np.float32)
         return z, z_map
 
-    def measurable(self, pts: np.ndarray) -> np.ndarray:
+    def disparity_gradient(self, pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """How steeply (N,) the disparity of this pair changes across its rectified image, pixels per pixel, on
+        the local planes through world points (N, 3) with unit normals (N, 3); NaN where a normal is unknown.
+
+        For a plane at distance c from the reference camera centre with normal n (rectified axes), the
+        disparity is d = B (n_x x + n_y y + n_z f) / c, so its gradient is B (n_x, n_y) / c: zero on a wall
+        facing the pair, about one pixel per pixel on a pilaster's side seen by a pair flying along the facade.
+        Block matching cannot follow more than a fraction of a pixel per pixel across its block."""
+        n = np.asarray(normals, float)
+        rel = np.asarray(pts, float) - self.centre
+        c = np.abs(np.einsum("ij,ij->i", n, rel))
+        nx, ny = n @ self.R_rect_world[0], n @ self.R_rect_world[1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.baseline_m * np.hypot(nx, ny) / c
+
+    def measurable(self, pts: np.ndarray, normals: np.ndarray | None = None,
+                   max_gradient: float | None = None) -> np.ndarray:
         """Mask (N,) of world points inside both of this pair's rectified views and in front of them: those the
-        pair could have measured, whether or not it found a match there."""
+        pair could have measured, whether or not it found a match there. With ``normals`` (N, 3) and
+        ``max_gradient``, not where the surface is so slanted to the pair that its disparity changes faster than
+        that (:meth:`disparity_gradient`; an unknown normal does not exclude a point)."""
         z, c, r, c_partner = self._grid(pts, partner=True)
         h, w = self.disp16.shape
         ok = (z > 1e-6) & (c >= 0) & (c < w) & (c_partner >= 0) & (c_partner < w) & (r >= 0) & (r < h)
@@ -232,6 +250,9 @@ class PairDisparity:
             ok &= self.seen_ref[rr, np.where(ok, c, 0).astype(np.int64)]
         if self.seen_partner is not None:
             ok &= self.seen_partner[rr, np.where(ok, c_partner, 0).astype(np.int64)]
+        if normals is not None and max_gradient is not None and ok.any():
+            g = self.disparity_gradient(pts[ok], normals[ok])
+            ok[np.flatnonzero(ok)[g > max_gradient]] = False  # NaN compares False: kept
         return ok
 
 
@@ -365,10 +386,10 @@ def stereo_pair_points(vi: View, vj: View, cfg: DenseConfig, rgb_i: np.ndarray, 
 
 
 def consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig,
-                      ) -> list[tuple[np.ndarray, np.ndarray]]:
+                      normals: list[np.ndarray] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Multi-view geometric consistency of the pairs' points, per pair (kept mask, refined points); see
     :func:`iter_consistent_points`."""
-    return list(iter_consistent_points(pairs, points, cfg))
+    return list(iter_consistent_points(pairs, points, cfg, normals))
 
 
 def _agreeing_fraction(pb: PairDisparity, pts: np.ndarray, cfg: DenseConfig) -> float:
@@ -385,13 +406,17 @@ def _agreeing_fraction(pb: PairDisparity, pts: np.ndarray, cfg: DenseConfig) -> 
 
 
 def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, depth_m: float,
-                          cfg: DenseConfig, centres: np.ndarray, axes: np.ndarray) -> np.ndarray:
+                          cfg: DenseConfig, centres: np.ndarray, axes: np.ndarray,
+                          normals: np.ndarray | None = None) -> np.ndarray:
     """Mask (N,) of pair ``a``'s points (N, 3) that some other pair could have measured: inside both of its
     views and not hidden behind the surface it measured there (a roof pair's frustum holds the side walls'
     ground floor, behind the roof). Only pairs looking the same way (axes within twice ``max_pair_angle_deg``)
     from within a few depths are tried: a pair looking across the surface, or at the building's other side,
     would not measure it even where its frustum holds it (what hides the point from it, the near wall at the
-    edge of its disparity search, it often did not measure either)."""
+    edge of its disparity search, it often did not measure either). With ``normals`` (N, 3) of the points' local
+    surface, nor a pair to which that surface is too slanted for block matching
+    (``cfg.max_disparity_gradient``): a pilaster's or a balcony's side, measured by the pair flying above or
+    below it, is not something the pairs along the facade could have confirmed."""
     seen = np.zeros(len(pts), bool)
     if len(pts) == 0:
         return seen
@@ -404,14 +429,15 @@ def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, d
         if len(todo) == 0:
             break
         q = pts[todo]
-        inside = pb.measurable(q)
+        inside = pb.measurable(q, None if normals is None else normals[todo], cfg.max_disparity_gradient)
         z_b, z_map = pb.lookup(q)
         hidden = z_map < z_b - cfg.consistency_px * 2.0 * pb.depth_sigma(z_b)  # NaN compares False
         seen[todo] = inside & ~hidden
     return seen
 
 
-def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig):
+def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray], cfg: DenseConfig,
+                           normals: list[np.ndarray] | None = None):
     """Multi-view geometric consistency of the pairs' points; yields per pair (kept mask, refined points), one
     pair at a time so that the caller can fuse them as they come.
 
@@ -423,7 +449,8 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
     dropped most true surface seen by only two or three pairs. Points confirmed by ``min_views`` pairs in all
     (itself included) are kept, with ``keep_unverifiable`` also those that no other pair could have measured
     (see :class:`DenseConfig`); kept points are moved along their own ray to the precision-weighted mean depth
-    of all confirming pairs, which averages out the independent disparity noise.
+    of all confirming pairs, which averages out the independent disparity noise. ``normals``: per pair, the
+    local surface normals of its points (NaN where unknown), for the single-pair rule.
     """
     n = len(pairs)
     centres = np.array([pb.centre for pb in pairs]).reshape(-1, 3)
@@ -459,8 +486,9 @@ def iter_consistent_points(pairs: list[PairDisparity], points: list[np.ndarray],
         keep = support >= cfg.min_views
         if cfg.keep_unverifiable and not keep.all():
             alone = np.flatnonzero(~keep)
+            nrm = None if normals is None else normals[a][alone]
             keep[alone[~_measurable_by_others(pairs, a, pts[alone], float(np.median(z_a)), cfg,
-                                                              centres, axes)]] = True
+                                                              centres, axes, nrm)]] = True
         # Depth change along q's ray ~ along p's ray: the pairs' axes are within max_pair_angle_deg.
         z_new = z_a + dz_sum / w_sum
         ray = pts - pa.centre
@@ -664,7 +692,8 @@ def densify(view_groups: list[list[View]], cfg: DenseConfig, out_ply: Path, prog
     model_points = [0] * n_models
     for k in range(len(view_groups)):
         idx = np.flatnonzero(group_of_arr == k)  # models are placed independently: never cross-check them
-        checked = iter_consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg)
+        checked = iter_consistent_points([pair_maps[a] for a in idx], [pair_pts[a] for a in idx], cfg,
+                                         [pair_nrm[a] for a in idx])
         fuser = VoxelFuser(voxel)
         for a, (keep, refined) in zip(idx, checked, strict=True):
             kept += int(keep.sum())
