@@ -218,6 +218,15 @@ def _key_figures(metrics: dict) -> list[tuple[str, str]]:
             if f"fscore_{cm}" in dense:
                 rows.append((f"completeness / F-score @ {cm}",
                              f"{dense[f'completeness_{cm}']:.1%} / {dense[f'fscore_{cm}']:.1%}"))
+    for label, what in (("dense_aligned", "after the cameras' similarity to the truth"),
+                        ("dense_refined", "that similarity refined on the surface (Tanks and Temples)")):
+        m = rec.get(label, {})
+        if m.get("num_points") and "fscore_5cm" in m:
+            seen = (f", {m['completeness_seen_5cm']:.1%} of the surface seen by 2+ cameras"
+                    if "completeness_seen_5cm" in m else "")
+            rows.append((f"{what}: accuracy median, completeness / F-score @ 5cm",
+                         f"{m['accuracy_median_m'] * 100:.1f} cm, {m['completeness_5cm']:.1%}{seen} / "
+                         f"{m['fscore_5cm']:.1%}"))
     for d, e in metrics.get("trajectory_errors", {}).items():
         if isinstance(e, dict) and "mae_m" in e:
             rows.append((f"{d} localisation MAE ± std", f"{e['mae_m']:.3f} ± {e['std_m']:.3f} m"))
