@@ -148,18 +148,22 @@ class DenseConfig:
     """Images are downscaled to this longer side for stereo."""
     min_baseline_ratio: float = 0.06
     """Minimum baseline / scene depth of a stereo pair."""
-    max_baseline_ratio: float = 1.1
-    """Maximum baseline / scene depth of a stereo pair. Above 1 because the plan spaces captures along a row by
-    the footprint times (1 - overlap), which at the paper's 90 deg and 50 % is the distance D itself: with 0.9
-    the neighbours in a row were never partners where the view's depth was D, the band at each row's own
-    height is seen by that row alone, and it had no stereo (paper scenario: completeness at 5 cm of the seen
-    surface 77.2 -> 82.2 % with 1.1, back facade 66 -> 75 %, for 729 instead of 647 pairs; 1.4 gave the same)."""
+    max_baseline_ratio: float = 1.4
+    """Maximum baseline / scene depth of a stereo pair. Well above 1 because the plan spaces captures along a row
+    by the footprint times (1 - overlap), which at the paper's 90 deg and 50 % is the distance D itself, and a
+    drone flies closer than D where it drifted or kept its distance to an uneven wall: with 0.9 the neighbours in
+    a row were never partners where the view's depth was D, and the band at each row's own height, seen by that
+    row alone, had no stereo (paper scenario: completeness at 5 cm of the seen surface 77.2 -> 82.2 % with 1.1);
+    with 1.1, d2's back facade, flown 4.5 m from the wall with captures 5.1 m apart, still had holes at each
+    row's height (1.1 -> 1.4: back facade 81.0 -> 83.2 %, the seen surface 86.8 -> 87.4 %, precision 97.3 ->
+    97.4 %)."""
     max_pair_angle_deg: float = 25.0
     """Maximum angle between the optical axes of a stereo pair."""
-    pairs_per_image: int = 3
-    """Stereo partners per reference image. 3 rather than 2 on the paper scenario: completeness at 5 cm after one
+    pairs_per_image: int = 4
+    """Stereo partners per reference image. On the paper scenario 3 rather than 2: completeness at 5 cm after one
     similarity +2-4 points per face (front 63 -> 66 %, back 71 -> 73 %, roof 80 -> 84 %) for 1.33x the dense
-    stage's CPU (89 -> 118 s)."""
+    stage's CPU; 4 rather than 3 (with ``max_baseline_ratio`` 1.4): the seen surface 87.4 -> 89.1 %, precision
+    97.4 -> 97.0 %, for 905 instead of 729 pairs."""
     voxel_m: float | None = None
     """Fusion voxel size, metres; None: 1.5 x the median pixel footprint."""
     min_views: int = 2
