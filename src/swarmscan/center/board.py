@@ -5,7 +5,9 @@ returns, so within one frame tick some drones have already published this tick's
 another reads them, and some have not — which one depends on the threads' timing. Decisions that read
 neighbours (who waits for whom on the timetable, who yields when two come close) then differ from run to run,
 and so does the flight (measured on the paper's scenario: the two drones that wait for the middle one flew
-different paths in two runs of the same seed, MAE 0.89 vs 0.53 m). Reading each neighbour's newest state
+different paths in two runs of the same seed, d0's MAE 0.89 and 0.53 m, while the middle one, which never waits,
+flew the same to the last digit; with this board two runs at different machine loads wrote byte-identical
+trajectories). Reading each neighbour's newest state
 published *strictly before* one's own frame time removes the race: in lock-step every drone finishes tick k-1
 before the clock reaches tick k, so a read at tick k always sees tick k-1, in whatever order the pilots run.
 In real time the information is at most one frame older than the newest.
