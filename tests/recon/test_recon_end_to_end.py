@@ -53,6 +53,20 @@ def test_dense_model_accuracy(metrics):
     assert 0.15 < dense["completeness_10cm"] < 0.6
 
 
+def test_alignment_to_the_truth_and_its_surface_refinement(recon_run):
+    from swarmscan.evaluation.recon_metrics import ReconEvalConfig
+    from swarmscan.evaluation.registration import IcpConfig
+
+    m = evaluate_reconstruction(recon_run["root"], cfg=ReconEvalConfig(align=True, icp=IcpConfig(max_points=4000)))
+    aligned, refined = m["dense_aligned"], m["dense_refined"]
+    ref = m["alignment_refinement"]
+    assert "stopped" not in ref and ref["moved_median_m"] < 0.05 and ref["rotation_deg"] < 0.5
+    # the refinement lays the surface on the truth at least as well as the cameras' fit did
+    assert refined["accuracy_median_m"] <= aligned["accuracy_median_m"] + 1e-3
+    assert refined["accuracy_median_m"] < MEDIAN_ACCURACY_BOUND_M / 2
+    assert refined["completeness_5cm"] >= aligned["completeness_5cm"] - 0.01
+
+
 def test_outputs_exist_and_load(recon_run):
     paths = ReconPaths(RunFolder(recon_run["root"]))
     mesh = trimesh.load(paths.out.model_ply, process=False)

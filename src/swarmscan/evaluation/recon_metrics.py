@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
+from swarmscan.evaluation.registration import IcpConfig, Sim3
 from swarmscan.evaluation.trajectory import position_error_stats
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose, umeyama
 from swarmscan.run_folder import RunFolder
@@ -61,6 +62,8 @@ class ReconEvalConfig:
     stereo needs two."""
     align: bool = False
     """Also align the model to the truth (similarity from camera centres) before measuring the points."""
+    icp: IcpConfig = field(default_factory=IcpConfig)
+    """The refinement's schedule."""
     refine_alignment: bool = True
     """With ``align``, also judge the model after that similarity is refined by ICP of the dense cloud onto the
     true surface (``dense_refined``, ``mesh_refined``): Tanks and Temples' protocol, one similarity still."""
@@ -292,8 +295,6 @@ def _true_poses_by_name(rf: RunFolder, manifest: dict) -> dict[str, Pose]:
 
 
 def _apply_sim3(T: dict, pts: np.ndarray) -> np.ndarray:
-    from swarmscan.evaluation.registration import Sim3
-
     return Sim3.from_dict(T).apply(pts)
 
 
@@ -401,12 +402,12 @@ def _refined_alignment(aligned: np.ndarray, mesh, box: Box3, cfg: ReconEvalConfi
     """The cameras' similarity refined by ICP of the dense cloud (already moved by it) onto the true surface
     (Tanks and Temples' protocol, see ``evaluation/registration.py``); the composed transform, or None when the
     refinement had too little to hold on to. What it did goes to ``result["alignment_refinement"]``."""
-    from swarmscan.evaluation.registration import IcpConfig, Sim3, icp_to_mesh
+    from swarmscan.evaluation.registration import icp_to_mesh
 
     near = aligned[crop_to_building(aligned, box, cfg.crop_margin_m, cfg.ground_clearance_m)]
-    if len(near) < IcpConfig().min_inliers:
+    if len(near) < cfg.icp.min_inliers:
         return None
-    step, info = icp_to_mesh(near, mesh, IcpConfig(seed=cfg.seed))
+    step, info = icp_to_mesh(near, mesh, cfg.icp)
     if "stopped" in info:
         result["alignment_refinement"] = info
         return None
