@@ -80,8 +80,9 @@ def icp_to_mesh(points: np.ndarray, mesh, config: IcpConfig | None = None) -> tu
     """Similarity that best lays ``points`` (N, 3) (already roughly aligned) onto the surface of ``mesh``.
 
     Point-to-point ICP against each point's closest point on the mesh (exact foot points, so a plane pulls
-    along its normal only), inliers within the round's threshold, Umeyama for the update. Returns the
-    refinement (to apply after the rough alignment) and what it did."""
+    along its normal only), inliers within the round's threshold, Umeyama for the update
+    (``trimesh.registration.icp`` has no inlier distance: the ground and the neighbours' points left in the
+    crop would pull it). Returns the refinement (to apply after the rough alignment) and what it did."""
     import trimesh
 
     c = config or IcpConfig()
