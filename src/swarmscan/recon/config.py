@@ -157,8 +157,12 @@ class DenseConfig:
     with 1.1, d2's back facade, flown 4.5 m from the wall with captures 5.1 m apart, still had holes at each
     row's height (1.1 -> 1.4: back facade 81.0 -> 83.2 %, the seen surface 86.8 -> 87.4 %, precision 97.3 ->
     97.4 %)."""
-    max_pair_angle_deg: float = 25.0
-    """Maximum angle between the optical axes of a stereo pair."""
+    max_pair_angle_deg: float = 35.0
+    """Maximum angle between the optical axes of a stereo pair (and, doubled, of a pair that could confirm a
+    point). 35 rather than 25: completeness at 5 cm +0.9 points on the paper scenario (89.1 -> 90.1 % of the
+    seen surface; precision 97.0 -> 95.8 %, F-score of the whole surface 77.2 -> 77.4 %) and +2.8 on small
+    (92.2 -> 95.0 %; precision 94.0 -> 90.8 %, F 93.1 -> 92.8 %): the oblique pairs at the roof edges and the
+    corners see what the straight ones do not, for a little precision."""
     pairs_per_image: int = 4
     """Stereo partners per reference image. On the paper scenario 3 rather than 2: completeness at 5 cm after one
     similarity +2-4 points per face (front 63 -> 66 %, back 71 -> 73 %, roof 80 -> 84 %) for 1.33x the dense
