@@ -85,11 +85,6 @@ class ScheduleKeeper:
         self._board = PreviousTickBoard()
         self.waiting: set[str] = set()
 
-    @property
-    def progress_s(self) -> dict[str, float]:
-        """The newest progress of every drone, plan seconds."""
-        return {d: self._board.latest(d) for d in self._board.drones()}
-
     def update(self, drone_id: str, progress_s: float, t_s: float | None = None) -> None:
         """Drone ``drone_id`` has reached ``progress_s`` of plan time at its frame time ``t_s``."""
         self._board.publish(drone_id, t_s, float(progress_s))

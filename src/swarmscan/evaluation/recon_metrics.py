@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
-from swarmscan.evaluation.registration import IcpConfig, Sim3
+from swarmscan.evaluation.registration import IcpConfig, Sim3, icp_to_mesh
 from swarmscan.evaluation.trajectory import position_error_stats
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose, umeyama
 from swarmscan.run_folder import RunFolder
@@ -402,8 +402,6 @@ def _refined_alignment(aligned: np.ndarray, mesh, box: Box3, cfg: ReconEvalConfi
     """The cameras' similarity refined by ICP of the dense cloud (already moved by it) onto the true surface
     (Tanks and Temples' protocol, see ``evaluation/registration.py``); the composed transform, or None when the
     refinement had too little to hold on to. What it did goes to ``result["alignment_refinement"]``."""
-    from swarmscan.evaluation.registration import icp_to_mesh
-
     near = aligned[crop_to_building(aligned, box, cfg.crop_margin_m, cfg.ground_clearance_m)]
     if len(near) < cfg.icp.min_inliers:
         return None

@@ -415,8 +415,8 @@ def _measurable_by_others(pairs: list[PairDisparity], a: int, pts: np.ndarray, d
     would not measure it even where its frustum holds it (what hides the point from it, the near wall at the
     edge of its disparity search, it often did not measure either). With ``normals`` (N, 3) of the points' local
     surface, nor a pair to which that surface is too slanted for block matching
-    (``cfg.max_disparity_gradient``): a pilaster's or a balcony's side, measured by the pair flying above or
-    below it, is not something the pairs along the facade could have confirmed."""
+    (``cfg.max_disparity_gradient``): a pilaster's or a balcony's side that one pair measured is not something
+    the pairs flying along the facade could have confirmed."""
     seen = np.zeros(len(pts), bool)
     if len(pts) == 0:
         return seen
