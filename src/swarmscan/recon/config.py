@@ -162,7 +162,8 @@ class DenseConfig:
     point). 35 rather than 25: completeness at 5 cm +0.9 points on the paper scenario (89.1 -> 90.1 % of the
     seen surface; precision 97.0 -> 95.8 %, F-score of the whole surface 77.2 -> 77.4 %) and +2.8 on small
     (92.2 -> 95.0 %; precision 94.0 -> 90.8 %, F 93.1 -> 92.8 %): the oblique pairs at the roof edges and the
-    corners see what the straight ones do not, for a little precision."""
+    corners see what the straight ones do not, for a little precision (more for the mesh on small: F 90.7 ->
+    88.7 %; ``bench/bench_dense_settings.py --dense max_pair_angle_deg=25 max_pair_angle_deg=35``)."""
     pairs_per_image: int = 4
     """Stereo partners per reference image. On the paper scenario 3 rather than 2: completeness at 5 cm after one
     similarity +2-4 points per face (front 63 -> 66 %, back 71 -> 73 %, roof 80 -> 84 %) for 1.33x the dense
