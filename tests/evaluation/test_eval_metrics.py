@@ -169,7 +169,8 @@ def _rot_z_x(deg_z: float, deg_x: float) -> np.ndarray:
 
 
 def test_icp_refinement_lays_a_misplaced_cloud_back_on_the_surface(building):
-    from swarmscan.evaluation.registration import Sim3, icp_to_mesh
+    from swarmscan.evaluation.registration import icp_to_mesh
+    from swarmscan.geometry import Sim3
 
     mesh, box = building
     rng = np.random.default_rng(1)

@@ -7,10 +7,10 @@ neighbours (who waits for whom on the timetable, who yields when two come close)
 and so does the flight (measured on the paper's scenario: the two drones that wait for the middle one flew
 different paths in two runs of the same seed, d0's MAE 0.89 and 0.53 m, while the middle one, which never waits,
 flew the same to the last digit; with this board two runs at different machine loads wrote byte-identical
-trajectories). Reading each neighbour's newest state
-published *strictly before* one's own frame time removes the race: in lock-step every drone finishes tick k-1
-before the clock reaches tick k, so a read at tick k always sees tick k-1, in whatever order the pilots run.
-In real time the information is at most one frame older than the newest.
+trajectories). Reading each neighbour's newest state published *strictly before* one's own frame time removes
+the race: in lock-step every drone finishes tick k-1 before the clock reaches tick k, so a read at tick k
+always sees tick k-1, in whatever order the pilots run. In real time the information is at most one frame
+older than the newest.
 """
 
 from __future__ import annotations

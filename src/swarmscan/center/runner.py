@@ -421,10 +421,10 @@ class MissionRunner:
     def merge_staged_landmarks(self, before_t_s: float | None = None) -> None:
         """Merge the staged landmarks older than ``before_t_s`` (None: all) into the online map, in time and
         drone order."""
-        due = [e for e in self._staged_landmarks if before_t_s is None or e[0] < before_t_s]
-        if not due:
-            return
-        self._staged_landmarks = [e for e in self._staged_landmarks if not (before_t_s is None or e[0] < before_t_s)]
+        due, later = [], []
+        for e in self._staged_landmarks:
+            (due if before_t_s is None or e[0] < before_t_s else later).append(e)
+        self._staged_landmarks = later
         for _t, drone_id, xyz, rgb in sorted(due, key=lambda e: (e[0], e[1])):
             self.online_map.add_points(drone_id, xyz, rgb)
 

@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
-from swarmscan.evaluation.registration import IcpConfig, Sim3, icp_to_mesh
+from swarmscan.evaluation.registration import IcpConfig, icp_to_mesh
 from swarmscan.evaluation.trajectory import position_error_stats
-from swarmscan.geometry import Box3, CameraIntrinsics, Pose, umeyama
+from swarmscan.geometry import Box3, CameraIntrinsics, Pose, Sim3, umeyama
 from swarmscan.run_folder import RunFolder
 
 log = logging.getLogger(__name__)
@@ -271,11 +271,10 @@ def camera_metrics(sfm_poses: dict[str, Pose], true_poses: dict[str, Pose]) -> d
     pe = np.array([sfm_poses[n].t for n in names])
     pg = np.array([true_poses[n].t for n in names])
     raw = position_error_stats(np.linalg.norm(pe - pg, axis=1))
-    s, R, t = umeyama(pe, pg, with_scale=True)
-    al = position_error_stats(np.linalg.norm(s * pe @ R.T + t - pg, axis=1))
+    T = Sim3(*umeyama(pe, pg, with_scale=True))
+    al = position_error_stats(np.linalg.norm(T.apply(pe) - pg, axis=1))
     return {"num_compared": len(names), "position_mission_frame": raw, "position_aligned": al,
-            "sim3_scale": float(s), "scale_error": float(abs(s - 1.0)),
-            "sim3": {"scale": float(s), "R": R.tolist(), "t": t.tolist()}}
+            "sim3_scale": float(T.scale), "scale_error": float(abs(T.scale - 1.0)), "sim3": T.to_dict()}
 
 
 def _true_poses_by_name(rf: RunFolder, manifest: dict) -> dict[str, Pose]:

@@ -17,42 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmscan.geometry import umeyama
+from swarmscan.geometry import Sim3, umeyama
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Sim3:
-    """``x_dst = scale * R @ x_src + t``."""
-
-    scale: float
-    """Scale factor."""
-    R: np.ndarray
-    """(3, 3) rotation."""
-    t: np.ndarray
-    """(3,) translation, metres."""
-
-    @staticmethod
-    def identity() -> Sim3:
-        return Sim3(1.0, np.eye(3), np.zeros(3))
-
-    @staticmethod
-    def from_dict(d: dict) -> Sim3:
-        return Sim3(float(d["scale"]), np.asarray(d["R"], float), np.asarray(d["t"], float))
-
-    def to_dict(self) -> dict:
-        return {"scale": float(self.scale), "R": np.asarray(self.R).tolist(), "t": np.asarray(self.t).tolist()}
-
-    def apply(self, pts: np.ndarray) -> np.ndarray:
-        return self.scale * np.asarray(pts, float) @ self.R.T + self.t
-
-    def after(self, first: Sim3) -> Sim3:
-        """The transform that applies ``first``, then this one."""
-        return Sim3(self.scale * first.scale, self.R @ first.R, self.scale * self.R @ first.t + self.t)
-
-    def rotation_deg(self) -> float:
-        return float(np.degrees(np.arccos(np.clip((np.trace(self.R) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 @dataclass(frozen=True)
@@ -93,7 +60,7 @@ def icp_to_mesh(points: np.ndarray, mesh, config: IcpConfig | None = None) -> tu
     info: dict = {"rounds": []}
     for thr in c.thresholds_m:
         n_it, n_in = 0, 0
-        for n_it in range(1, c.iterations + 1):  # noqa: B007 - the count is reported
+        for n_it in range(1, c.iterations + 1):
             cur = T.apply(pts)
             foot, dist, _ = trimesh.proximity.closest_point(mesh, cur)
             inl = dist <= thr
@@ -104,8 +71,7 @@ def icp_to_mesh(points: np.ndarray, mesh, config: IcpConfig | None = None) -> tu
                 info["stopped"] = f"{n_in} inliers at {thr} m"
                 info["rounds"].append({"threshold_m": thr, "iterations": n_it, "inliers": n_in})
                 return T, _summary(T, pts, info)
-            s, R, t = umeyama(cur[inl], foot[inl], with_scale=c.with_scale)
-            step = Sim3(s, R, t)
+            step = Sim3(*umeyama(cur[inl], foot[inl], with_scale=c.with_scale))
             T = step.after(T)
             moved = np.linalg.norm(step.apply(cur[inl]) - cur[inl], axis=1)
             if float(np.median(moved)) < c.converged_m:

@@ -1,8 +1,43 @@
-"""Similarity transforms between point sets: ``dst ~ s R src + t``."""
+"""Similarity transforms: the transform itself, and its least-squares fit between point sets."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+
+@dataclass(frozen=True)
+class Sim3:
+    """``x_dst = scale * R @ x_src + t``."""
+
+    scale: float
+    """Scale factor."""
+    R: np.ndarray
+    """(3, 3) rotation."""
+    t: np.ndarray
+    """(3,) translation, metres."""
+
+    @staticmethod
+    def identity() -> Sim3:
+        return Sim3(1.0, np.eye(3), np.zeros(3))
+
+    @staticmethod
+    def from_dict(d: dict) -> Sim3:
+        return Sim3(float(d["scale"]), np.asarray(d["R"], float), np.asarray(d["t"], float))
+
+    def to_dict(self) -> dict:
+        return {"scale": float(self.scale), "R": np.asarray(self.R).tolist(), "t": np.asarray(self.t).tolist()}
+
+    def apply(self, pts: np.ndarray) -> np.ndarray:
+        return self.scale * np.asarray(pts, float) @ self.R.T + self.t
+
+    def after(self, first: Sim3) -> Sim3:
+        """The transform that applies ``first``, then this one."""
+        return Sim3(self.scale * first.scale, self.R @ first.R, self.scale * self.R @ first.t + self.t)
+
+    def rotation_deg(self) -> float:
+        return float(np.degrees(np.arccos(np.clip((np.trace(self.R) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True,

@@ -158,8 +158,9 @@ class DenseConfig:
     row's height (1.1 -> 1.4: back facade 81.0 -> 83.2 %, the seen surface 86.8 -> 87.4 %, precision 97.3 ->
     97.4 %)."""
     max_pair_angle_deg: float = 35.0
-    """Maximum angle between the optical axes of a stereo pair (and, doubled, of a pair that could confirm a
-    point). 35 rather than 25: completeness at 5 cm +0.9 points on the paper scenario (89.1 -> 90.1 % of the
+    """Maximum angle between the optical axes of a stereo pair (and, doubled, between a pair's and another pair's
+    that could have measured what only the first one did: see ``keep_unverifiable``).
+    35 rather than 25: completeness at 5 cm +0.9 points on the paper scenario (89.1 -> 90.1 % of the
     seen surface; precision 97.0 -> 95.8 %, F-score of the whole surface 77.2 -> 77.4 %) and +2.8 on small
     (92.2 -> 95.0 %; precision 94.0 -> 90.8 %, F 93.1 -> 92.8 %): the oblique pairs at the roof edges and the
     corners see what the straight ones do not, for a little precision (more for the mesh on small: F 90.7 ->
