@@ -126,3 +126,73 @@ def test_wall_rejections_are_counted_apart_from_pnp_observations():
         taken.append(f.update(jump, math.radians(cfg.wall_fix_std_deg), source="wall"))
     assert taken[:-1] == [None] * (cfg.reset_after_rejects - 1) and taken[-1] is not None
     assert abs(f.bias_rad - jump) < math.radians(1.5)
+
+
+# ----------------------------------------------------------------------------- the roof's edges, looking down
+def _nadir_view(small_world, x_m: float, y_m: float, above_roof_m: float = 4.0, yaw_rad: float = math.pi / 2):
+    scn, world, renderer = small_world
+    top = scn.world_config().size_m[2]
+    T = Pose.from_yaw_pitch(np.array([x_m, y_m, top + above_roof_m]), yaw_rad, -math.pi / 2)
+    return T, renderer.render(T, scn.camera).rgb
+
+
+@pytest.mark.parametrize("yaw_error_deg", [-2.5, 0.0, 0.7, 4.0])
+def test_nadir_lines_give_the_heading_error_over_the_roof_edge(small_world, yaw_error_deg):
+    from swarmscan.geometry import Rz
+    from swarmscan.perception.features import to_gray
+    from swarmscan.perception.heading import nadir_line_heading_error
+
+    T, rgb = _nadir_view(small_world, 6.0, 0.8)  # over the front edge (y = 0): roof, coping, ground below
+    R_est = Rz(math.radians(yaw_error_deg)) @ T.R
+    fix = nadir_line_heading_error(to_gray(rgb), R_est, HeadingConfig())
+    assert fix is not None
+    assert abs(math.degrees(fix.error_rad) - yaw_error_deg) < 0.1
+    assert fix.length_px > 0.4 * rgb.shape[1]
+
+
+def test_no_line_fix_when_not_looking_down_or_on_bare_gravel(small_world):
+    from swarmscan.perception.features import to_gray
+    from swarmscan.perception.heading import nadir_line_heading_error
+
+    T, rgb = _nadir_view(small_world, 6.0, 0.8)
+    tilted = Pose.from_yaw_pitch(T.t, math.pi / 2, -math.radians(70.0))
+    assert nadir_line_heading_error(to_gray(rgb), tilted.R, HeadingConfig()) is None
+    rng = np.random.default_rng(0)
+    gravel = np.clip(128 + 40 * rng.standard_normal((480, 640)), 0, 255).astype(np.uint8)
+    assert nadir_line_heading_error(gravel, T.R, HeadingConfig()) is None
+
+
+def test_line_fixes_remove_a_yaw_error_along_the_roof_edge(small_world):
+    """Flying along the roof's front edge looking down, placed with a 2.5 deg yaw error: the coping's line fixes
+    the heading (no wall is in view for the wall fixes)."""
+    from seqgen import make_sequence
+
+    scn, world, renderer = small_world
+    top = scn.world_config().size_m[2]
+    wp = np.array([[1.5, 1.0, top + 4.0], [10.5, 1.0, top + 4.0]])
+    seq = make_sequence(renderer, scn.camera, wp, math.pi / 2, -math.pi / 2, speed_mps=1.0, fps=scn.frame_rate_hz,
+                        telemetry_hz=scn.sensors.telemetry_rate_hz, seed=5)
+    late = slice(len(seq.frames) // 2, None)
+
+    def run(use_line_fixes: bool):
+        off = math.radians(2.5)
+        T0 = seq.T_world_cam_true[0]
+        yaw, pitch, _ = T0.yaw_pitch_roll()
+        cfg = LocalizerConfig(heading=HeadingConfig(use_line_fixes=use_line_fixes))
+        loc = DroneLocalizer(seq.intrinsics, Pose.from_yaw_pitch(T0.t, yaw + off, pitch), cfg)
+        yaw_err = []
+        for f, tms, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True):
+            tms = [dataclasses.replace(tm, attitude_rpy_rad=np.asarray(tm.attitude_rpy_rad) + [0.0, 0.0, off])
+                   for tm in tms]
+            e = loc.update(f, tms)
+            x_est, x_true = e.T_world_cam.R[:, 0], T.R[:, 0]
+            d = math.atan2(x_est[1], x_est[0]) - math.atan2(x_true[1], x_true[0])
+            yaw_err.append(math.degrees((d + math.pi) % (2 * math.pi) - math.pi))
+        return loc, np.abs(np.array(yaw_err)[late])
+
+    loc, err = run(True)
+    _, err_off = run(False)
+    print(f"line fixes: {loc.heading.n_line_fixes}, |yaw err| {err.mean():.2f} deg; without {err_off.mean():.2f} deg")
+    assert loc.heading.n_line_fixes >= 3
+    assert err.mean() < 0.5
+    assert err_off.mean() > 1.5

@@ -31,7 +31,7 @@ from swarmscan.errors import ConfigError, InputDataError
 from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, wrap_angle
 from swarmscan.perception.features import to_gray
 from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
-from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
+from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
 from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
@@ -420,13 +420,36 @@ class DroneLocalizer:
         fix = wall_heading_error(wall_points_world, hc)
         if fix is None:
             return None
-        true_yaw = wrap_angle(self._pnp_yaw - fix.error_rad)
-        db = self.heading.update(wrap_angle(self._frame_yaw_imu - true_yaw), np.radians(hc.wall_fix_std_deg),
-                                 source="wall")
-        if db is None:
-            logger.debug("wall fix t=%.1f rejected: map error %.2f deg", t_s, np.degrees(fix.error_rad))
+        return self._heading_fix(wrap_angle(self._pnp_yaw - fix.error_rad), hc.wall_fix_std_deg, "wall", t_s,
+                                 f"{fix.n_inliers} landmarks over {fix.extent_m:.1f} m")
+
+    def _line_fix(self, gray: np.ndarray, t_s: float) -> Pose | None:
+        """Heading from the roof's straight edges while the camera looks down (see ``nadir_line_heading_error``);
+        the map built since the last fix turns with it, as for a wall fix."""
+        hc = self.config.heading
+        if not hc.use_line_fixes or self.heading is None or self._last_att is None:
             return None
-        self.heading.n_wall_fixes += 1
+        if t_s - self._fix_t_s < hc.min_fix_interval_s:
+            return None
+        fix = nadir_line_heading_error(gray, self.R_world_cam, hc)
+        if fix is None:
+            return None
+        x = self.R_world_cam[:, 0]
+        cam_yaw = float(np.arctan2(x[0], -x[1]))
+        return self._heading_fix(wrap_angle(cam_yaw - fix.error_rad), hc.line_fix_std_deg, "line", t_s,
+                                 f"{fix.n_segments} line segments, {fix.length_px:.0f} px")
+
+    def _heading_fix(self, true_yaw_rad: float, std_deg: float, source: str, t_s: float, what: str) -> Pose | None:
+        """Fuse an absolute heading of the camera into the IMU bias, and turn what was built since the last fix
+        about where that fix was taken; returns that world-to-world turn (None: gated out)."""
+        db = self.heading.update(wrap_angle(self._frame_yaw_imu - true_yaw_rad), np.radians(std_deg), source=source)
+        if db is None:
+            logger.debug("%s fix t=%.1f rejected", source, t_s)
+            return None
+        if source == "wall":
+            self.heading.n_wall_fixes += 1
+        else:
+            self.heading.n_line_fixes += 1
         turn = -db  # the estimated heading changes by minus the bias change
         R_turn = Rz(turn)
         delta = Pose(R_turn, self._fix_pivot - R_turn @ self._fix_pivot)
@@ -445,12 +468,10 @@ class DroneLocalizer:
         if abs(turn) > np.radians(0.5):
             self._scale_hist = []
             self._last_pnp_c = None
-        logger.debug("wall fix t=%.1f: map error %.2f deg, turn %.2f deg, bias %.2f deg, rate %.4f deg/s, %d pts",
-                     t_s, np.degrees(fix.error_rad), np.degrees(turn), np.degrees(self.heading.bias_rad),
-                     np.degrees(self.heading.rate_radps), fix.n_inliers)
-        if self.heading.n_wall_fixes == 1 or abs(turn) > np.radians(1.0):
-            logger.info("heading fixed on a wall: turned %.2f deg (map error %.2f deg, %d landmarks over %.1f m)",
-                        np.degrees(turn), np.degrees(fix.error_rad), fix.n_inliers, fix.extent_m)
+        logger.debug("%s fix t=%.1f: turn %.2f deg, bias %.2f deg, rate %.4f deg/s (%s)", source, t_s,
+                     np.degrees(turn), np.degrees(self.heading.bias_rad), np.degrees(self.heading.rate_radps), what)
+        if self.heading.n_wall_fixes + self.heading.n_line_fixes == 1 or abs(turn) > np.radians(1.0):
+            logger.info("heading fixed on a %s: turned %.2f deg (%s)", source, np.degrees(turn), what)
         self._fix_pivot = self.kf.x[:3].copy()
         self._fix_t_s = t_s
         return delta
@@ -648,6 +669,10 @@ class DroneLocalizer:
                 self._rescale(b)
                 self.flow_filter.map_rescaled(b)
                 T_vis = Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
+        if step.is_keyframe and not first:
+            turn = self._line_fix(gray, frame.t_s)
+            if turn is not None and T_vis is not None:
+                T_vis = turn @ T_vis
         T = Pose(self.R_world_cam, self.kf.position)
         new_xyz = np.zeros((0, 3))
         new_rgb = np.zeros((0, 3), np.uint8)
