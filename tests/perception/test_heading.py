@@ -196,3 +196,27 @@ def test_line_fixes_remove_a_yaw_error_along_the_roof_edge(small_world):
     assert loc.heading.n_line_fixes >= 3
     assert err.mean() < 0.5
     assert err_off.mean() > 1.5
+
+
+def test_line_fixes_from_several_localizer_threads_at_once(small_world):
+    # The center runs every drone's localizer in a thread of its own: one line segment detector shared by them
+    # corrupted its memory (an abort mid-flight); each call has its own.
+    import threading
+
+    from swarmscan.perception.features import to_gray
+    from swarmscan.perception.heading import nadir_line_heading_error
+
+    views = [_nadir_view(small_world, x, 0.8) for x in (3.0, 6.0, 9.0)]
+    results: dict[int, list] = {}
+
+    def work(k: int) -> None:
+        T, rgb = views[k]
+        g = to_gray(rgb)
+        results[k] = [nadir_line_heading_error(g, T.R, HeadingConfig()) for _ in range(15)]
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(f is not None and abs(math.degrees(f.error_rad)) < 0.1 for k in range(3) for f in results[k])

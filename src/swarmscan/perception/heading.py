@@ -22,6 +22,7 @@ drones the front and back edges on the first and last rows.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -29,6 +30,8 @@ import numpy as np
 
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import wrap_angle
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -226,9 +229,6 @@ class LineFix:
     """Their total length, pixels."""
 
 
-_LSD = None
-
-
 def nadir_line_heading_error(gray: np.ndarray, R_world_cam: np.ndarray, config: HeadingConfig) -> LineFix | None:
     """Heading error of ``R_world_cam`` from the long straight lines of a (nearly) straight-down image.
 
@@ -240,14 +240,15 @@ def nadir_line_heading_error(gray: np.ndarray, R_world_cam: np.ndarray, config: 
     """
     import cv2
 
-    global _LSD
     c = config
     R = np.asarray(R_world_cam, float)
     if -R[2, 2] < math.cos(math.radians(c.line_max_tilt_deg)):
         return None
-    if _LSD is None:
-        _LSD = cv2.createLineSegmentDetector()
-    segs = _LSD.detect(np.ascontiguousarray(gray))[0]
+    try:  # a detector per call: one object shared by the drones' localizer threads corrupts its state
+        segs = cv2.createLineSegmentDetector().detect(np.ascontiguousarray(gray))[0]
+    except cv2.error as exc:  # LSD asserts on some degenerate regions; no fix from this image then
+        logger.debug("line segment detector failed: %s", exc)
+        return None
     if segs is None:
         return None
     s = segs.reshape(-1, 4).astype(float)
