@@ -169,6 +169,12 @@ class PoseEstimate:
         return self.T_world_cam.yaw_pitch_roll()[0]
 
 
+def _camera_yaw(R_world_cam: np.ndarray) -> float:
+    """The camera's yaw from its x axis, which stays horizontal: the same at any pitch, straight down too."""
+    x = R_world_cam[:, 0]
+    return float(np.arctan2(x[0], -x[1]))
+
+
 def _rot_angle(R: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
@@ -393,10 +399,9 @@ class DroneLocalizer:
         self._pnp_yaw = None
         if self._last_att is None or self.heading is None:
             return
-        x = R_pnp[:, 0]  # the camera's x axis stays horizontal: its heading gives the yaw at any pitch
-        if np.hypot(x[0], x[1]) < 0.5:
+        if np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:  # the x axis far from horizontal: rolled, no yaw
             return
-        self._pnp_yaw = float(np.arctan2(x[0], -x[1]))
+        self._pnp_yaw = _camera_yaw(R_pnp)
         self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
                             np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
 
@@ -434,9 +439,8 @@ class DroneLocalizer:
         fix = nadir_line_heading_error(gray, self.R_world_cam, hc)
         if fix is None:
             return None
-        x = self.R_world_cam[:, 0]
-        cam_yaw = float(np.arctan2(x[0], -x[1]))
-        return self._heading_fix(wrap_angle(cam_yaw - fix.error_rad), hc.line_fix_std_deg, "line", t_s,
+        true_yaw = wrap_angle(_camera_yaw(self.R_world_cam) - fix.error_rad)
+        return self._heading_fix(true_yaw, hc.line_fix_std_deg, "line", t_s,
                                  f"{fix.n_segments} line segments, {fix.length_px:.0f} px")
 
     def _heading_fix(self, true_yaw_rad: float, std_deg: float, source: str, t_s: float, what: str) -> Pose | None:
