@@ -1,0 +1,50 @@
+"""Where a flight's position and heading errors grow: per drone, the mean error vector (estimate minus truth)
+and the heading error over consecutive stretches of the flight, with the true height and y to say where.
+
+    .venv/bin/python bench/bench_trajectory_drift.py --run runs/paper [--stretches 24]
+
+Reads only the run folder's TUM trajectories (``trajectories/<drone>.est.tum`` / ``.gt.tum``). A growing x
+error with a growing heading error is heading drift; a y error growing row after row over the roof with the
+heading steady is the map's scale.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def _yaw(R: np.ndarray) -> float:
+    return float(np.arctan2(R[1, 0], R[0, 0]))  # direction of the camera's x axis
+
+
+def main() -> None:
+    from swarmscan.evaluation.trajectory import associate, read_tum
+    from swarmscan.run_folder import RunFolder
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", type=Path, default=Path("runs/paper"), help="a simulated run folder")
+    ap.add_argument("--stretches", type=int, default=24, help="how many stretches to split each flight into")
+    args = ap.parse_args()
+    rf = RunFolder(args.run)
+    for est_path in sorted(rf.trajectories.glob("*.est.tum")):
+        drone = est_path.name.split(".")[0]
+        est, gt = read_tum(est_path), read_tum(rf.trajectory(drone, "gt"))
+        ie, ig = associate(est.t_s, gt.t_s)
+        err = est.positions[ie] - gt.positions[ig]
+        yaw_err = np.degrees([np.angle(np.exp(1j * (_yaw(est.poses[a].R) - _yaw(gt.poses[b].R))))
+                              for a, b in zip(ie, ig, strict=True)])
+        norm = np.linalg.norm(err, axis=1)
+        print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m")
+        for w in np.array_split(np.arange(len(ie)), args.stretches):
+            if len(w) == 0:
+                continue
+            p = gt.positions[ig[w[0]]]
+            print(f"  t {est.t_s[ie[w[0]]]:7.1f} s  true z {p[2]:5.1f} y {p[1]:5.1f} m  "
+                  f"error {np.round(err[w].mean(axis=0), 2)} m  heading {yaw_err[w].mean():+.2f} deg")
+
+
+if __name__ == "__main__":
+    main()
