@@ -34,7 +34,7 @@ from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
-from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
+from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig
 
 logger = logging.getLogger(__name__)
@@ -52,6 +52,8 @@ class LocalizerConfig:
     """Correction of the map scale from the barometer on climbs."""
     use_baro_scale: bool = True
     """Correct the map scale from the barometer (else the bootstrap scale stays)."""
+    height_scale: HeightScaleConfig = field(default_factory=HeightScaleConfig)
+    """The first facade's map scale from the height climbed since the start (barometer against the map)."""
     pnp_min_points: int = 12
     """Fewer landmarks in view than this: no PnP, the filter coasts on telemetry."""
     pnp_reprojection_px: float = 2.0
@@ -197,6 +199,9 @@ class DroneLocalizer:
         self._height_offset_m: float | None = None  # world z minus reported height
         self._height_rejects = 0
         self._height_init: list[tuple[float, float]] = []
+        self._height_offset0_m: float | None = None  # the barometer's offset as found at the start, kept fixed
+        self.height_scale = HeightScaleObserver(self.config.height_scale)
+        """The map's scale about the start from the height climbed, while the map is the first facade."""
         self.flow_filter = FlowMapScaleFilter(self.config.flow_scale)
         """Flow scale and local map scale (flow windows against PnP, climbs against the barometer)."""
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
@@ -270,6 +275,7 @@ class DroneLocalizer:
                     if tm.t_s - self._height_init[0][0] < self.config.height_init_s:
                         continue
                     self._height_offset_m = float(np.mean([o for _, o in self._height_init]))
+                    self._height_offset0_m = self._height_offset_m
                 if self.kf.update_height(tm.height_m + self._height_offset_m):
                     self._height_rejects = 0
                 else:
@@ -278,6 +284,7 @@ class DroneLocalizer:
                         logger.info("height reference re-based (terrain under the drone changed?)")
                         self._height_offset_m = float(self.kf.x[2] - tm.height_m)
                         self._height_rejects = 0
+                        self.height_scale.stop()  # the height no longer counts from the start
         self._frame_height_m = heights[-1] if heights else None  # the latest: a mean would lag on climbs
         if yaws:  # circular mean of this frame's IMU yaw samples
             self._frame_yaw_imu = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))
@@ -510,6 +517,27 @@ class DroneLocalizer:
         self._last_pnp_c = None
         self.scale_observer.rescale_buffer(b, float(pivot[2]))
 
+    def _height_scale_fix(self, T_vis: Pose, pitch_rad: float) -> Pose:
+        """Scale the map about the start if the height climbed says so; returns ``T_vis`` in the map afterwards.
+
+        The observation goes to the flow/map scale filter, which weighs it against what the flow windows said
+        (so the flow's scale is re-learnt with it), and the filter's whole estimate of the map's error is then
+        applied about the start: the filter ends believing the map right, and no local correction fights it."""
+        z0 = float(self._p_start[2])
+        dz_map = float(T_vis.t[2]) - z0
+        dh = self._frame_height_m + self._height_offset0_m - z0
+        obs = self.height_scale.observe(dz_map, dh, pitch_rad)
+        if obs is None or not self.flow_filter.observe_baro_window(*obs):
+            return T_vis
+        b = 1.0 / (1.0 + self.flow_filter.map_scale_error)
+        if abs(b - 1.0) < self.config.height_scale.min_correction:
+            return T_vis
+        self._rescale(b)
+        self.flow_filter.map_rescaled(b)
+        logger.info("map scaled by %.4f about the start from the height climbed (%.1f m; flow scale %.4f)", b, dh,
+                    self.flow_filter.flow_scale)
+        return Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
+
     def _rescale(self, b: float) -> None:
         """Scale everything metric the localizer holds by ``b`` about the start position."""
         self._scale_about(b, self._p_start, np.ones(self.landmarks.n, bool), velocity=False)
@@ -673,6 +701,9 @@ class DroneLocalizer:
                 self._rescale(b)
                 self.flow_filter.map_rescaled(b)
                 T_vis = Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
+        if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None \
+                and self._height_offset0_m is not None:
+            T_vis = self._height_scale_fix(T_vis, float(frame.gimbal_pitch_rad))
         if step.is_keyframe and not first:
             turn = self._line_fix(gray, frame.t_s)
             if turn is not None and T_vis is not None:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmscan.errors import ConfigError
+
 logger = logging.getLogger(__name__)
 
 
@@ -101,3 +103,82 @@ class BaroScaleObserver:
     def rescale_buffer(self, factor: float, z0_m: float) -> None:
         """Express buffered visual heights in the rescaled map (about height ``z0_m``)."""
         self._buf = deque((t, z0_m + factor * (z - z0_m), h) for t, z, h in self._buf)
+
+
+@dataclass(frozen=True)
+class HeightScaleConfig:
+    """The first facade's map scale from the height climbed (barometer against the map, both from the start)."""
+
+    enabled: bool = True
+    """Observe the map's scale from the absolute height climbed (corrections about the start)."""
+    min_span_m: float = 5.0
+    """No observation until the drone has climbed this far above (or below) its start, metres."""
+    height_abs_std_m: float = 0.2
+    """Error of the barometric height relative to its value at the start (its slow drift since), metres."""
+    refine_factor: float = 0.8
+    """A new observation is made once its relative error is this fraction of the last one's (the pairs share the
+    barometer's drift, so each supersedes the last rather than adding to it)."""
+    min_correction: float = 0.002
+    """A correction smaller than this relative amount is not applied."""
+    until_pitch_deg: float = -45.0
+    """Observations stop for good once the camera has looked further down than this (the first roof, degrees):
+    from there on the map grows in a new direction and its scale drifts locally (the flow filter's domain)."""
+
+    def __post_init__(self) -> None:
+        for name in ("height_abs_std_m", "min_span_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"height_scale.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.refine_factor < 1:
+            raise ConfigError(f"height_scale.refine_factor must be in (0, 1), got {self.refine_factor}")
+
+
+class HeightScaleObserver:
+    """The map's scale on the first facade from the total height climbed since the start.
+
+    Why: the monocular map takes its scale from the telemetry over the bootstrap's short baseline, a few per
+    cent off (the flow's own error), and keeps it: the climbs' short windows (:class:`BaroScaleObserver`)
+    each see it only to a few per cent, and their corrections, applied to the part of the map in view, are
+    pulled back by the older map as soon as it is re-found. On the paper's front facade one drone's map
+    stayed 2.4 % too large over the whole 30 m climb (its height 0.8 m off at the top, its flow scale learnt
+    wrong from it, the roof then drifting by that). The barometer's height relative to its start value is
+    metric to its slow drift (~0.2 m) whatever the height: at 30 m that is the map's scale to 0.7 %. While the
+    map is one piece grown from the start (the first facade), its scale error is the bootstrap's — uniform —
+    so its correction is a scaling of everything about the start.
+
+    Each observation is ``(slope, rel_std)`` like a climb window's (true over map height), for the flow/map scale
+    filter to weigh against the flow; the localizer applies that filter's posterior about the start. The pairs
+    share the barometer's drift, so a new one is made only once it is markedly better than the last.
+    """
+
+    def __init__(self, config: HeightScaleConfig | None = None) -> None:
+        self.config = config or HeightScaleConfig()
+        self.n_observations = 0
+        self.active = self.config.enabled
+        """False once the camera has looked down past ``until_pitch_deg`` (or the height reference changed)."""
+        self._last_rel_std = np.inf
+
+    def stop(self) -> None:
+        """No more observations (the map is no longer one facade, or the height lost its reference)."""
+        self.active = False
+
+    def observe(self, dz_map_m: float, dh_baro_m: float, pitch_rad: float) -> tuple[float, float] | None:
+        """One PnP frame: map and barometric height above the start. Returns ``(slope, rel_std)`` — barometric
+        over map height, and its relative error — when it is a new observation, else None."""
+        c = self.config
+        if not self.active:
+            return None
+        if np.degrees(pitch_rad) < c.until_pitch_deg:
+            self.stop()
+            return None
+        if not (np.isfinite(dz_map_m) and np.isfinite(dh_baro_m)) or abs(dh_baro_m) < c.min_span_m:
+            return None
+        rel_std = c.height_abs_std_m / abs(dh_baro_m)
+        if rel_std > c.refine_factor * self._last_rel_std:
+            return None
+        slope = dh_baro_m / dz_map_m
+        if not 0.8 < slope < 1.25:
+            logger.debug("height scale pair rejected: slope %.3f", slope)
+            return None
+        self._last_rel_std = rel_std
+        self.n_observations += 1
+        return float(slope), float(rel_std)

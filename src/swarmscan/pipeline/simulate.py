@@ -19,6 +19,7 @@ from swarmscan.center.events import EventLog
 from swarmscan.center.runner import CenterConfig, MissionResult, MissionRunner
 from swarmscan.center.store import FrameStore
 from swarmscan.geometry import Pose
+from swarmscan.perception.localizer import LocalizerConfig
 from swarmscan.run_folder import RunFolder, atomic_write_bytes, atomic_write_text, merge_metrics
 
 log = logging.getLogger(__name__)
@@ -38,6 +39,8 @@ class SimulationOptions:
     """Control-center configuration."""
     map_voxel_m: float = 0.05
     """Voxel size of the online map, metres."""
+    localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
+    """Every drone's localizer (visual odometry, filters, the map's scale and heading fixes)."""
 
 
 @dataclass
@@ -115,7 +118,8 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     fleet = SimFleet(scenario, world, renderer, {d: (s[0], s[1]) for d, s in starts.items()}, mode=opts.mode,
                      speed_factor=opts.speed_factor)
     cam = scenario.camera
-    localizers = {d: DroneLocalizer(cam, Pose.from_yaw_pitch(s[0], s[1], s[2])) for d, s in starts.items()}
+    localizers = {d: DroneLocalizer(cam, Pose.from_yaw_pitch(s[0], s[1], s[2]), opts.localizer)
+                  for d, s in starts.items()}
     online_map = OnlineMap(OnlineMapConfig(voxel_size_m=opts.map_voxel_m))
     for stale in (run.frames_db, run.truth_db, run.events_log):
         for suffix in ("", "-wal", "-shm"):

@@ -1,0 +1,93 @@
+"""Where a flight's trajectory error comes from: the same mission flown with chosen error sources switched off.
+
+    .venv/bin/python bench/bench_error_budget.py --scenario paper --set placement.position_std_m=0 \
+        --set placement.yaw_std_deg=0 --out runs/paper-exact-start
+    .venv/bin/python bench/bench_error_budget.py --scenario small --set sensors.flow_scale_error=0
+    .venv/bin/python bench/bench_error_budget.py --scenario paper --set seed=7      # another realisation
+    .venv/bin/python bench/bench_error_budget.py --scenario paper --localizer height_scale.enabled=false
+
+Each ``--set section.field=value`` overrides one field of the scenario (``placement``, ``sensors``, ``wind``,
+``mission``, ``camera``, ...), and ``--set seed=N`` the seed of every random process, validated like the scenario
+file. The simulator's random draws stay the same
+(an error's size is a standard deviation times a draw), so a variant differs from the plain flight only by the
+sources switched off; ``--localizer [section.]field=value`` changes the localizer instead (to compare its
+options on one realisation). A diagnostic of the estimators' error budget: the perfect sensors are still only
+sensors — no ground truth reaches the estimators.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from swarmscan.evaluation.trajectory import run_trajectory_errors
+from swarmscan.perception.localizer import LocalizerConfig
+from swarmscan.pipeline.simulate import SimulationOptions, run_simulation, table1
+from swarmscan.sim.scenario import Scenario, load_scenario
+
+
+def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
+    """``scenario`` with ``section.field=value`` assignments applied (values parsed as JSON, else strings)."""
+    d = scenario.to_dict()
+    for a in assignments:
+        key, sep, raw = a.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set {a!r}: expected section.field=value (or seed=N), e.g. sensors.flow_scale_error=0")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        section, dot, name = key.partition(".")
+        if dot:
+            d.setdefault(section, {})[name] = value
+        else:
+            d[key] = value
+    return Scenario.from_dict(d)
+
+
+def localizer_with_overrides(assignments: list[str]) -> LocalizerConfig:
+    """The default localizer config with ``field=value`` or ``section.field=value`` assignments (JSON values)."""
+    cfg = LocalizerConfig()
+    for a in assignments:
+        key, sep, raw = a.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--localizer {a!r}: expected field=value, e.g. height_scale.enabled=false")
+        value = json.loads(raw)
+        section, dot, name = key.partition(".")
+        if dot:
+            cfg = replace(cfg, **{section: replace(getattr(cfg, section), **{name: value})})
+        else:
+            cfg = replace(cfg, **{key: value})
+    return cfg
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE")
+    ap.add_argument("--localizer", action="append", default=[], metavar="[SECTION.]FIELD=VALUE",
+                    help="override a LocalizerConfig field, e.g. height_scale.enabled=false")
+    ap.add_argument("--out", help="run folder (default: a temporary folder)")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    scenario = with_overrides(load_scenario(args.scenario), args.set)
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"bench_budget_{scenario.name}_"))
+    t0 = time.perf_counter()
+    opts = SimulationOptions(mode="lockstep", localizer=localizer_with_overrides(args.localizer))
+    flight = run_simulation(scenario, out, opts)
+    print(f"scenario {scenario.name} with {', '.join(args.set + args.localizer) or 'no change'}: run folder {out}, "
+          f"{time.perf_counter() - t0:.0f} s wall")
+    print(table1(flight))
+    for align in ("se3", "sim3"):
+        errs = run_trajectory_errors(out, align=align)
+        print(f"after {align} alignment: MAE / max, m: "
+              + ", ".join(f"{d} {e['mae_m']:.3f} / {e['max_m']:.3f}" for d, e in errs.items()))
+
+
+if __name__ == "__main__":
+    main()
