@@ -7,12 +7,12 @@
     .venv/bin/python bench/bench_error_budget.py --scenario paper --localizer height_scale.enabled=false
 
 Each ``--set section.field=value`` overrides one field of the scenario (``placement``, ``sensors``, ``wind``,
-``mission``, ``camera``, ...), and ``--set seed=N`` the seed of every random process, validated like the scenario
-file. The simulator's random draws stay the same
-(an error's size is a standard deviation times a draw), so a variant differs from the plain flight only by the
-sources switched off; ``--localizer [section.]field=value`` changes the localizer instead (to compare its
-options on one realisation). A diagnostic of the estimators' error budget: the perfect sensors are still only
-sensors — no ground truth reaches the estimators.
+``mission``, ``camera``, ...), and ``--set seed=N`` the seed of every random process, validated like the
+scenario file. The simulator's random draws stay the same (an error's size is a standard deviation times a
+draw), so a variant differs from the plain flight only by the sources switched off; ``--localizer
+[section.]field=value`` changes the localizer instead (to compare its options on one realisation). A
+diagnostic of the estimators' error budget: the perfect sensors are still only sensors — no ground truth
+reaches the estimators.
 """
 
 from __future__ import annotations
@@ -20,11 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
+from swarmscan.errors import ConfigError
 from swarmscan.evaluation.trajectory import run_trajectory_errors
 from swarmscan.perception.localizer import LocalizerConfig
 from swarmscan.pipeline.simulate import SimulationOptions, run_simulation, table1
@@ -37,7 +39,7 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
     for a in assignments:
         key, sep, raw = a.partition("=")
         if not sep or not key:
-            raise SystemExit(f"--set {a!r}: expected section.field=value (or seed=N), e.g. sensors.flow_scale_error=0")
+            raise ValueError(f"--set {a!r}: expected section.field=value (or seed=N), e.g. sensors.flow_scale_error=0")
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
@@ -56,8 +58,11 @@ def localizer_with_overrides(assignments: list[str]) -> LocalizerConfig:
     for a in assignments:
         key, sep, raw = a.partition("=")
         if not sep or not key:
-            raise SystemExit(f"--localizer {a!r}: expected field=value, e.g. height_scale.enabled=false")
-        value = json.loads(raw)
+            raise ValueError(f"--localizer {a!r}: expected field=value, e.g. height_scale.enabled=false")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            raise ValueError(f"--localizer {a!r}: the value must be JSON (true, 1.5, \"text\")") from None
         section, dot, name = key.partition(".")
         if dot:
             cfg = replace(cfg, **{section: replace(getattr(cfg, section), **{name: value})})
@@ -75,10 +80,15 @@ def main() -> None:
     ap.add_argument("--out", help="run folder (default: a temporary folder)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    scenario = with_overrides(load_scenario(args.scenario), args.set)
+    try:
+        scenario = with_overrides(load_scenario(args.scenario), args.set)
+        localizer = localizer_with_overrides(args.localizer)
+    except (ConfigError, TypeError, ValueError) as exc:  # a bad field name or value: one line, exit 2
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"bench_budget_{scenario.name}_"))
     t0 = time.perf_counter()
-    opts = SimulationOptions(mode="lockstep", localizer=localizer_with_overrides(args.localizer))
+    opts = SimulationOptions(mode="lockstep", localizer=localizer)
     flight = run_simulation(scenario, out, opts)
     print(f"scenario {scenario.name} with {', '.join(args.set + args.localizer) or 'no change'}: run folder {out}, "
           f"{time.perf_counter() - t0:.0f} s wall")
