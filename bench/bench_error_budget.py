@@ -33,41 +33,43 @@ from swarmscan.pipeline.simulate import SimulationOptions, run_simulation, table
 from swarmscan.sim.scenario import Scenario, load_scenario
 
 
+def _assignment(a: str, flag: str, example: str) -> tuple[str, str, object]:
+    """``section.field=value`` or ``field=value`` as (section or "", field, value); values are JSON where they
+    parse (true, 1.5, "text"), else the text itself."""
+    key, sep, raw = a.partition("=")
+    if not sep or not key:
+        raise ValueError(f"{flag} {a!r}: expected [section.]field=value, e.g. {example}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    section, dot, name = key.partition(".")
+    return (section, name, value) if dot else ("", key, value)
+
+
 def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
-    """``scenario`` with ``section.field=value`` assignments applied (values parsed as JSON, else strings)."""
+    """``scenario`` with ``section.field=value`` (or top-level ``seed=N``) assignments applied."""
     d = scenario.to_dict()
     for a in assignments:
-        key, sep, raw = a.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {a!r}: expected section.field=value (or seed=N), e.g. sensors.flow_scale_error=0")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        section, dot, name = key.partition(".")
-        if dot:
-            d.setdefault(section, {})[name] = value
-        else:
-            d[key] = value
+        section, name, value = _assignment(a, "--set", "sensors.flow_scale_error=0")
+        (d.setdefault(section, {}) if section else d)[name] = value
     return Scenario.from_dict(d)
 
 
 def localizer_with_overrides(assignments: list[str]) -> LocalizerConfig:
-    """The default localizer config with ``field=value`` or ``section.field=value`` assignments (JSON values)."""
+    """The default localizer config with ``field=value`` or ``section.field=value`` assignments."""
     cfg = LocalizerConfig()
     for a in assignments:
-        key, sep, raw = a.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--localizer {a!r}: expected field=value, e.g. height_scale.enabled=false")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            raise ValueError(f"--localizer {a!r}: the value must be JSON (true, 1.5, \"text\")") from None
-        section, dot, name = key.partition(".")
-        if dot:
+        section, name, value = _assignment(a, "--localizer", "height_scale.enabled=false")
+        if section and not hasattr(cfg, section):
+            raise ValueError(f"--localizer {a!r}: LocalizerConfig has no section {section!r}")
+        current = getattr(getattr(cfg, section) if section else cfg, name, None)
+        if isinstance(value, str) and current is not None and not isinstance(current, str):
+            raise ValueError(f"--localizer {a!r}: {name} is {type(current).__name__}, not text")
+        if section:
             cfg = replace(cfg, **{section: replace(getattr(cfg, section), **{name: value})})
         else:
-            cfg = replace(cfg, **{key: value})
+            cfg = replace(cfg, **{name: value})
     return cfg
 
 
