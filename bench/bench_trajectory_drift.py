@@ -5,7 +5,8 @@ and the heading error over consecutive stretches of the flight, with the true he
 
 Reads only the run folder's TUM trajectories (``trajectories/<drone>.est.tum`` / ``.gt.tum``). A growing x
 error with a growing heading error is heading drift; a y error growing row after row over the roof with the
-heading steady is the map's scale.
+heading steady is the map's scale. The first pose's error is the start's hand placement (the estimate starts at
+the planned start): the floor of the un-aligned MAE.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def main() -> None:
         yaw_err = np.degrees([np.angle(np.exp(1j * (_yaw(est.poses[a].R) - _yaw(gt.poses[b].R))))
                               for a, b in zip(ie, ig, strict=True)])
         norm = np.linalg.norm(err, axis=1)
-        print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m")
+        print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m; first pose's error "
+              f"{np.round(err[0], 3)} m, {norm[0]:.3f} m (the hand placement, which nothing on board observes)")
         for w in np.array_split(np.arange(len(ie)), args.stretches):
             if len(w) == 0:
                 continue

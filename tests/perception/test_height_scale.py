@@ -18,8 +18,8 @@ LEVEL = 0.0
 def _climb(map_scale: float, flow_scale: float, rng: np.random.Generator, top_m: float = 30.0,
            drift_std_m: float = 0.15, drift_tau_s: float = 60.0) -> tuple[float, FlowMapScaleFilter]:
     """A facade snake at 1 m/s sampled at 5 Hz: climbs of 4.5 m between rows of 20 s, a flow window every 2 s of
-    row; the barometer drifts (Ornstein-Uhlenbeck) and is noisy. The filter's estimate is applied to the map as
-    the localizer does. Returns the map's scale at the top and the filter."""
+    row; the barometer drifts (Ornstein-Uhlenbeck) and is noisy. The filter's correction is applied to the map as
+    the localizer applies it. Returns the map's scale at the top and the filter."""
     obs, flt = HeightScaleObserver(), FlowMapScaleFilter()
     z, drift, dt, row_left, since_window = 0.0, 0.0, 0.2, 0.0, 0.0
     a = np.exp(-dt / drift_tau_s)
@@ -38,10 +38,9 @@ def _climb(map_scale: float, flow_scale: float, rng: np.random.Generator, top_m:
         drift = a * drift + drift_std_m * np.sqrt(1 - a * a) * rng.standard_normal()
         res = obs.observe(map_scale * z + 0.01 * rng.standard_normal(), z + drift + 0.05 * rng.standard_normal(),
                           LEVEL)
-        if res is not None and flt.observe_baro_window(*res):
-            b = 1.0 / (1.0 + flt.map_scale_error)
+        b = None if res is None else flt.absolute_correction(*res, HeightScaleConfig().min_correction)
+        if b is not None:  # what the localizer does: the whole map scaled by the filter's posterior
             map_scale *= b
-            flt.map_rescaled(b)
     return map_scale, flt
 
 

@@ -135,6 +135,19 @@ class FlowMapScaleFilter:
         self.n_baro_windows += ok
         return ok
 
+    def absolute_correction(self, slope: float, rel_std: float, min_correction: float) -> float | None:
+        """An observation of the map's whole scale (true over map length, like a climb's, with its relative
+        error), and the factor to scale the map by so that it agrees with the posterior — already booked
+        (:meth:`map_rescaled`). None if the observation is gated out or the correction is below
+        ``min_correction``: the caller then leaves the map as it is."""
+        if not self.observe_baro_window(slope, rel_std):
+            return None
+        b = 1.0 / (1.0 + self.map_scale_error)
+        if abs(b - 1.0) < min_correction:
+            return None
+        self.map_rescaled(b)
+        return b
+
     def map_rescaled(self, factor: float) -> None:
         """The map being tracked was multiplied by ``factor`` (by this filter's correction or another's)."""
         self.x[1] += math.log(factor)

@@ -527,20 +527,18 @@ class DroneLocalizer:
         dz_map = float(T_vis.t[2]) - z0
         dh = self._frame_height_m + self._height_offset0_m - z0
         obs = self.height_scale.observe(dz_map, dh, pitch_rad)
-        if obs is None or not self.flow_filter.observe_baro_window(*obs):
+        b = None if obs is None else self.flow_filter.absolute_correction(*obs, self.config.height_scale.min_correction)
+        if b is None:
             return T_vis
-        b = 1.0 / (1.0 + self.flow_filter.map_scale_error)
-        if abs(b - 1.0) < self.config.height_scale.min_correction:
-            return T_vis
-        self._rescale(b)
-        self.flow_filter.map_rescaled(b)
         logger.info("map scaled by %.4f about the start from the height climbed (%.1f m; flow scale %.4f)", b, dh,
                     self.flow_filter.flow_scale)
-        return Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
+        return self._rescale(b, T_vis)
 
-    def _rescale(self, b: float) -> None:
-        """Scale everything metric the localizer holds by ``b`` about the start position."""
+    def _rescale(self, b: float, T_vis: Pose) -> Pose:
+        """Scale everything metric the localizer holds by ``b`` about the start position; returns ``T_vis`` in the
+        rescaled map."""
         self._scale_about(b, self._p_start, np.ones(self.landmarks.n, bool), velocity=False)
+        return Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
 
     def _rescale_local(self, b: float, pivot: np.ndarray, t_since_s: float) -> None:
         """Scale the part of the map being tracked by ``b`` about ``pivot`` (a camera centre ``t_since_s`` ago).
@@ -698,9 +696,8 @@ class DroneLocalizer:
                 if b_local is not None:  # about the camera: T_vis stays where it is
                     self._rescale_local(b_local, T_vis.t, frame.t_s - c.scale.window_s)
             if b is not None:
-                self._rescale(b)
+                T_vis = self._rescale(b, T_vis)
                 self.flow_filter.map_rescaled(b)
-                T_vis = Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
         if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None \
                 and self._height_offset0_m is not None:
             T_vis = self._height_scale_fix(T_vis, float(frame.gimbal_pitch_rad))
