@@ -127,3 +127,31 @@ def test_global_corrections_still_rescale_about_the_start_when_asked():
     returned, _ = _climb(obs, 1.03, np.random.default_rng(1))
     factors = [r for r in returned if r is not None]
     assert factors and abs(float(np.prod(factors)) - 1.0 / 1.03) < 0.015
+
+
+@pytest.mark.parametrize("told", [True, False])
+def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
+    """After the facade has taught the filter the flow scale, tracking resumes on a piece of map triangulated
+    afresh 6 % short (as on the paper flight's back facade): told so, the filter corrects it within a few
+    windows; not told, it believes the map right to 1 % and gates the windows out as outliers."""
+    rng = np.random.default_rng(4)
+    flt = FlowMapScaleFilter(FlowScaleConfig())
+    _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
+    if told:
+        flt.new_map()
+        assert flt.n_new_maps == 1
+    map_scale = 0.94
+    errors = []
+    for _ in range(8):
+        flt.predict(WINDOW_M, 2.0)
+        flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M), WINDOW_M)
+        b = flt.proposed_correction()
+        if b is not None:
+            map_scale *= b
+            flt.map_rescaled(b)
+        errors.append(map_scale - 1.0)
+    assert abs(flt.flow_scale / 1.02 - 1.0) < 0.01  # the flow's scale is not dragged along
+    if told:
+        assert abs(errors[-1]) < 0.01, errors
+    else:
+        assert errors[-1] < -0.05, errors

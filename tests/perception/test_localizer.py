@@ -69,5 +69,7 @@ def test_recovers_from_tracking_loss(snake_sequence):
     err = np.array(err)
     assert "lost" in statuses[70:75]
     assert all(s == "map" for s in statuses[80:90])  # tracking against the map again within 2 s
+    # ... by re-finding the older landmarks: the old map, not a new piece whose scale would be learnt afresh
+    assert loc.flow_filter.n_new_maps == 0
     print(f"with a 0.8 s blackout: MAE {err.mean():.3f} m, max {err.max():.3f} m")
     assert err[70:80].max() < 0.4 and err.mean() < 0.25

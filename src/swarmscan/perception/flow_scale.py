@@ -17,6 +17,13 @@ low-pass of the ratio, the former approach) made the flow follow the map's drift
 :class:`FlowMapScaleFilter` is a two-state linear Kalman filter on ``x = [g, a]``; ``a`` random-walks with the
 distance flown. The localizer applies a correction when the filter's ``a`` is significant and tells the filter
 (``map_rescaled``), which moves ``a`` back by the applied amount.
+
+When tracking resumes on a piece of map triangulated afresh (after the tracks were lost, e.g. while the gimbal
+turned from a roof to the next facade), that piece's scale owes nothing to the map before: it comes from a few
+keyframes placed by the flow and an IMU-predicted rotation, and a fraction of a degree of rotation error over a
+metre's baseline puts its depths off by several per cent. ``new_map`` gives ``a`` its new-map prior again;
+without it, the first windows on such a piece (6-7 % off on the paper flight's back facade) were gated out as
+outliers against a map believed right to 1 %, and the drone flew on the wrong scale for metres.
 """
 
 from __future__ import annotations
@@ -66,9 +73,13 @@ class FlowScaleConfig:
     applied as it is: waiting for significance would leave a saw-tooth of errors the size of its uncertainty)."""
     max_step_correction: float = 0.02
     """At most this relative correction at a time (the rest follows on the next windows)."""
+    new_map_prior_std: float = 0.05
+    """Prior uncertainty of the scale of a piece of map triangulated afresh after tracking was lost (relative):
+    its keyframes' rotations came from the IMU alone."""
 
     def __post_init__(self) -> None:
-        for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std"):
+        for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
+                     "new_map_prior_std"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
         if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
@@ -87,6 +98,8 @@ class FlowMapScaleFilter:
         self.n_baro_windows = 0
         self.total_correction = 1.0
         """Product of every map correction applied from this filter."""
+        self.n_new_maps = 0
+        """How many times tracking resumed on a piece of map triangulated afresh."""
 
     @property
     def flow_scale(self) -> float:
@@ -151,6 +164,14 @@ class FlowMapScaleFilter:
     def map_rescaled(self, factor: float) -> None:
         """The map being tracked was multiplied by ``factor`` (by this filter's correction or another's)."""
         self.x[1] += math.log(factor)
+
+    def new_map(self) -> None:
+        """The camera now tracks a piece of map triangulated afresh: its scale error is new, independent of the
+        old one and of the flow's, and as uncertain as the new-map prior."""
+        self.x[1] = 0.0
+        self.P[0, 1] = self.P[1, 0] = 0.0
+        self.P[1, 1] = self.config.new_map_prior_std ** 2
+        self.n_new_maps += 1
 
     def proposed_correction(self) -> float | None:
         """Factor to multiply the tracked map by, or None while the error is small."""

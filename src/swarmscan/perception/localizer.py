@@ -60,6 +60,12 @@ class LocalizerConfig:
     """PnP RANSAC inlier threshold, pixels."""
     pnp_position_std_m: float = 0.02
     """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
+    relearn_new_map_scale: bool = True
+    """When PnP resumes on a new piece of map (below), its scale is learnt afresh
+    (``FlowScaleConfig.new_map_prior_std``); else the old map's scale uncertainty carries on."""
+    new_map_gap_s: float = 1.0
+    """PnP resuming after at least this long without it, on landmarks all triangulated since, tracks a new piece
+    of map, seconds."""
     pnp_max_rotation_jump_rad: float = np.radians(2.5)
     """A PnP rotation farther than this from the IMU prediction is rejected."""
     rotation_lowpass_s: float = 1.5
@@ -207,6 +213,7 @@ class DroneLocalizer:
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
         self._map_disp = np.zeros(2)  # integrated horizontal PnP displacement, anchor jumps left out, map units
         self._last_pnp_c: np.ndarray | None = None  # the previous PnP camera centre (map)
+        self._last_map_t_s = -np.inf  # when PnP last placed the camera on its landmarks
         # windows: (t, flow disp, map disp, map position (3,) at the window's start)
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
@@ -331,6 +338,18 @@ class DroneLocalizer:
             logger.debug("PnP rotation jump rejected")
             return none
         return True, R_wc, (-R_wc @ tvec.ravel()), mask
+
+    def _check_new_map(self, created_s: np.ndarray, t_s: float) -> None:
+        """Tell the scale filter when PnP resumes on a piece of map triangulated during a gap in tracking (its
+        scale is the gap's, not the map's before), and restart the scale windows, which would straddle the gap."""
+        gap = t_s - self._last_map_t_s
+        if self.config.relearn_new_map_scale and np.isfinite(gap) and gap >= self.config.new_map_gap_s \
+                and float(np.min(created_s)) > self._last_map_t_s:
+            logger.debug("t=%.1f: tracking resumed on a new piece of map after %.1f s", t_s, gap)
+            self.flow_filter.new_map()
+            self._scale_hist = []
+            self._last_pnp_c = None
+        self._last_map_t_s = t_s
 
     def _learn_flow_scale_and_height(self, c_world: np.ndarray, may_rescale: bool = True) -> np.ndarray:
         """Compare the raw flow with the map over a few seconds (flow and map scale), and the barometer with the
@@ -668,6 +687,7 @@ class DroneLocalizer:
             ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[tracks.landmark[sel]], tracks.px[sel], R_pred,
                                            self.kf.position)
             if ok:
+                self._check_new_map(self.landmarks.created_s[tracks.landmark[sel[inl]]], frame.t_s)
                 self._learn_yaw_bias(R_wc)
                 R_wc = self._fused_rotation(R_wc, R_pred, dt_frame)
                 obj_in = self.landmarks.xyz[tracks.landmark[sel[inl]]]
