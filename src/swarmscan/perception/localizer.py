@@ -347,9 +347,14 @@ class DroneLocalizer:
                 and float(np.min(created_s)) > self._last_map_t_s:
             logger.debug("t=%.1f: tracking resumed on a new piece of map after %.1f s", t_s, gap)
             self.flow_filter.new_map()
-            self._scale_hist = []
-            self._last_pnp_c = None
+            self._restart_scale_windows()
         self._last_map_t_s = t_s
+
+    def _restart_scale_windows(self) -> None:
+        """The flow/map windows in progress would straddle a change of the map (a rescale, a turn, a new piece):
+        start them again from the next PnP pose."""
+        self._scale_hist = []
+        self._last_pnp_c = None
 
     def _learn_flow_scale_and_height(self, c_world: np.ndarray, may_rescale: bool = True) -> np.ndarray:
         """Compare the raw flow with the map over a few seconds (flow and map scale), and the barometer with the
@@ -496,8 +501,7 @@ class DroneLocalizer:
         if self._boot is not None:
             self._boot = (delta @ self._boot[0], self._boot[1])
         if abs(turn) > np.radians(0.5):
-            self._scale_hist = []
-            self._last_pnp_c = None
+            self._restart_scale_windows()
         logger.debug("%s fix t=%.1f: turn %.2f deg, bias %.2f deg, rate %.4f deg/s (%s)", source, t_s,
                      np.degrees(turn), np.degrees(self.heading.bias_rad), np.degrees(self.heading.rate_radps), what)
         if self.heading.n_wall_fixes + self.heading.n_line_fixes == 1 or abs(turn) > np.radians(1.0):
@@ -532,8 +536,7 @@ class DroneLocalizer:
             self._kf_pose = Pose(self._kf_pose.R, pivot + b * (self._kf_pose.t - pivot))
         if self._boot is not None:
             self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
-        self._scale_hist = []
-        self._last_pnp_c = None
+        self._restart_scale_windows()
         self.scale_observer.rescale_buffer(b, float(pivot[2]))
 
     def _height_scale_fix(self, T_vis: Pose, pitch_rad: float) -> Pose:
