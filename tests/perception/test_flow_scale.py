@@ -141,10 +141,11 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
         flt.new_map()
         assert flt.n_new_maps == 1
     map_scale = 0.94
-    errors = []
+    errors, accepted = [], []
     for _ in range(8):
         flt.predict(WINDOW_M, 2.0)
-        flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M), WINDOW_M)
+        accepted.append(flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M),
+                                                WINDOW_M))
         b = flt.proposed_correction()
         if b is not None:
             map_scale *= b
@@ -153,5 +154,7 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     assert abs(flt.flow_scale / 1.02 - 1.0) < 0.01  # the flow's scale is not dragged along
     if told:
         assert abs(errors[-1]) < 0.01, errors
+        assert all(accepted)
     else:
         assert errors[-1] < -0.05, errors
+        assert sum(accepted) <= 2, accepted  # gated out as outliers

@@ -18,10 +18,10 @@ low-pass of the ratio, the former approach) made the flow follow the map's drift
 distance flown. The localizer applies a correction when the filter's ``a`` is significant and tells the filter
 (``map_rescaled``), which moves ``a`` back by the applied amount.
 
-When tracking resumes on a piece of map triangulated afresh (after the tracks were lost, e.g. while the gimbal
-turned from a roof to the next facade), that piece's scale owes nothing to the map before: it comes from a few
-keyframes placed by the flow and an IMU-predicted rotation, and a fraction of a degree of rotation error over a
-metre's baseline puts its depths off by several per cent. ``new_map`` gives ``a`` its new-map prior again;
+When tracking resumes on a piece of map triangulated afresh (after a gap with no landmark in view, e.g. while
+the gimbal turned from a roof to the next facade), that piece's scale owes nothing to the map before: it comes
+from a few keyframes placed by the flow and an IMU-predicted rotation, and a fraction of a degree of rotation
+error over a metre's baseline puts its depths off by several per cent. ``new_map`` gives ``a`` its new-map prior again;
 without it, the first windows on such a piece (6-7 % off on the paper flight's back facade) were gated out as
 outliers against a map believed right to 1 %, and the drone flew on the wrong scale for metres.
 """
@@ -74,8 +74,8 @@ class FlowScaleConfig:
     max_step_correction: float = 0.02
     """At most this relative correction at a time (the rest follows on the next windows)."""
     new_map_prior_std: float = 0.05
-    """Prior uncertainty of the scale of a piece of map triangulated afresh after tracking was lost (relative):
-    its keyframes' rotations came from the IMU alone."""
+    """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
+    (relative): its keyframes' rotations came from the IMU alone."""
 
     def __post_init__(self) -> None:
         for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
