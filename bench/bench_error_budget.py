@@ -56,9 +56,10 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
     return Scenario.from_dict(d)
 
 
-def localizer_with_overrides(assignments: list[str]) -> LocalizerConfig:
-    """The default localizer config with ``field=value`` or ``section.field=value`` assignments."""
-    cfg = LocalizerConfig()
+def localizer_with_overrides(assignments: list[str], base: LocalizerConfig | None = None) -> LocalizerConfig:
+    """``base`` (the default localizer config if None) with ``field=value`` or ``section.field=value``
+    assignments."""
+    cfg = base or LocalizerConfig()
     for a in assignments:
         section, name, value = _assignment(a, "--localizer", "height_scale.enabled=false")
         if section and not hasattr(cfg, section):

@@ -73,3 +73,25 @@ def test_recovers_from_tracking_loss(snake_sequence):
     assert loc.flow_filter.n_new_maps == 0
     print(f"with a 0.8 s blackout: MAE {err.mean():.3f} m, max {err.max():.3f} m")
     assert err[70:80].max() < 0.4 and err.mean() < 0.25
+
+
+def test_a_localizer_pickled_mid_flight_goes_on_exactly_as_the_original(snake_sequence):
+    """What the replay bench (bench/bench_localizer_replay.py) rests on: the whole estimator state survives a
+    pickle (OpenCV's detector is rebuilt from its config), so a snapshot fed the same inputs computes the same
+    poses and landmarks as the localizer it was taken from."""
+    import pickle
+
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    seq = snake_sequence
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+    inputs = list(zip(seq.frames, seq.telemetry, strict=True))
+    for f, tm in inputs[:40]:
+        loc.update(f, tm)
+    copy = pickle.loads(pickle.dumps(loc))
+    assert copy.landmarks.n == loc.landmarks.n > 0
+    for f, tm in inputs[40:70]:
+        a, b = loc.update(f, tm), copy.update(f, tm)
+        assert np.array_equal(a.T_world_cam.t, b.T_world_cam.t) and np.array_equal(a.T_world_cam.R, b.T_world_cam.R)
+        assert a.status == b.status and np.array_equal(a.new_points_world, b.new_points_world)
+    assert copy.landmarks.n == loc.landmarks.n

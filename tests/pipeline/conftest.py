@@ -27,9 +27,20 @@ def write_tiny_yaml(path, **mission):
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
     """One simulated tiny mission, shared by the tests that only read its run folder."""
+    from swarmscan.perception.localizer import DroneLocalizer
     from swarmscan.pipeline.simulate import run_simulation
+
+    class CountingLocalizer(DroneLocalizer):
+        """The plain localizer, counting the frames it gets (how a bench records a flight's inputs)."""
+
+        frames: dict[str, int] = {}
+
+        def update(self, frame, telemetry):
+            CountingLocalizer.frames[frame.drone_id] = CountingLocalizer.frames.get(frame.drone_id, 0) + 1
+            return super().update(frame, telemetry)
 
     out = tmp_path_factory.mktemp("tiny_run")
     scenario = tiny_scenario()
-    flight = run_simulation(scenario, out)
+    flight = run_simulation(scenario, out, localizer_type=CountingLocalizer)
+    flight["frames_localized"] = dict(CountingLocalizer.frames)
     return out, flight, scenario

@@ -32,6 +32,14 @@ def test_all_drones_finish_safely_and_within_error_bounds(tiny_run):
     assert flight["min_true_building_distance_m"] > 1.0
 
 
+def test_the_drones_are_localized_by_the_localizer_type_given(tiny_run):
+    """``run_simulation(localizer_type=...)``: every drone's frames go to the subclass (the replay bench records
+    a flight's inputs that way)."""
+    out, flight, _ = tiny_run
+    frames = flight["frames_localized"]
+    assert set(frames) == {"d0", "d1"} and min(frames.values()) > 100
+
+
 def test_run_folder_holds_images_poses_truth_and_map(tiny_run):
     out, flight, _ = tiny_run
     run = RunFolder(out)

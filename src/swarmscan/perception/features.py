@@ -56,6 +56,12 @@ class FastDetector:
         self.config = config
         self._fast = cv2.FastFeatureDetector_create(threshold=config.fast_threshold, nonmaxSuppression=True)
 
+    def __getstate__(self) -> dict:  # OpenCV's detector does not pickle: it is rebuilt from the config
+        return {"config": self.config}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["config"])
+
     def detect(self, gray: np.ndarray, existing_px: np.ndarray | None, n_wanted: int) -> np.ndarray:
         """Up to ``n_wanted`` new corners (M, 2) float32, not within ``min_distance_px`` of ``existing_px``."""
         c = self.config

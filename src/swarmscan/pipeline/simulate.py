@@ -91,8 +91,12 @@ def start_pose_of(plan) -> tuple[np.ndarray, float, float]:
     return np.asarray(plan.base, float), float(np.radians(w0.yaw_deg)), float(np.radians(w0.pitch_deg))
 
 
-def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = None, mission=None) -> dict:
-    """Fly ``scenario`` and write the run folder; returns the ``flight`` metrics section."""
+def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = None, mission=None,
+                   localizer_type=None) -> dict:
+    """Fly ``scenario`` and write the run folder; returns the ``flight`` metrics section.
+
+    ``localizer_type``: a subclass of :class:`DroneLocalizer` to localize the drones with (a bench records what
+    its localizers receive that way); the plain one by default."""
     from swarmscan.perception.localizer import DroneLocalizer
     from swarmscan.perception.online_map import OnlineMap, OnlineMapConfig
     from swarmscan.planning.mission import save_mission
@@ -118,7 +122,7 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     fleet = SimFleet(scenario, world, renderer, {d: (s[0], s[1]) for d, s in starts.items()}, mode=opts.mode,
                      speed_factor=opts.speed_factor)
     cam = scenario.camera
-    localizers = {d: DroneLocalizer(cam, Pose.from_yaw_pitch(s[0], s[1], s[2]), opts.localizer)
+    localizers = {d: (localizer_type or DroneLocalizer)(cam, Pose.from_yaw_pitch(s[0], s[1], s[2]), opts.localizer)
                   for d, s in starts.items()}
     online_map = OnlineMap(OnlineMapConfig(voxel_size_m=opts.map_voxel_m))
     for stale in (run.frames_db, run.truth_db, run.events_log):
