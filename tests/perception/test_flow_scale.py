@@ -133,9 +133,10 @@ def test_global_corrections_still_rescale_about_the_start_when_asked():
 def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     """After the facade has taught the filter the flow scale, tracking resumes on a piece of map triangulated
     afresh 6 % short (as on the paper flight's back facade): told so, the filter corrects it within a few
-    windows; not told, it believes the map right to 1 % and gates the windows out as outliers."""
+    windows; not told, it believes the map right to 1 % and gates the windows out as outliers (the scale-change
+    test, which would catch this too, is off here to show the new-piece reset alone)."""
     rng = np.random.default_rng(4)
-    flt = FlowMapScaleFilter(FlowScaleConfig())
+    flt = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=False))
     _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
     if told:
         flt.new_map()
@@ -158,3 +159,49 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     else:
         assert errors[-1] < -0.05, errors
         assert sum(accepted) <= 2, accepted  # gated out as outliers
+
+
+def _step(detect: bool) -> tuple[list[float], int]:
+    """After a facade has taught the flow scale, the map's scale steps 4 % down; returns the map's scale error
+    after each of the next 10 windows and how many changes the filter detected."""
+    rng = np.random.default_rng(5)
+    flt = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=detect))
+    _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
+    assert flt.n_scale_changes == 0
+    map_scale = 0.96
+    errors = []
+    for _ in range(10):
+        flt.predict(WINDOW_M, 2.0)
+        flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M), WINDOW_M)
+        b = flt.proposed_correction()
+        if b is not None:
+            map_scale *= b
+            flt.map_rescaled(b)
+        errors.append(map_scale - 1.0)
+    assert abs(flt.flow_scale / 1.02 - 1.0) < 0.01  # the flow's scale is not dragged along
+    return errors, flt.n_scale_changes
+
+
+def test_a_sudden_change_of_the_map_scale_is_found_by_the_flow_windows():
+    """The map's scale steps 4 % within metres with no gap to tell (the paper flight's top row, where the flow
+    was right to 0.2 %): the CUSUM test on the windows' innovations fires and the filter follows within three
+    windows; without it, the filter believes the map right to ~1 % and takes ten to get halfway."""
+    found, n_found = _step(True)
+    plain, n_plain = _step(False)
+    assert n_found >= 1 and n_plain == 0
+    assert abs(found[2]) < 0.01 and abs(found[-1]) < 0.005, found
+    assert plain[4] < -0.02, plain
+    # the position error a scale error makes is its sum over the distance flown
+    assert np.sum(np.abs(found)) < 0.4 * np.sum(np.abs(plain))
+
+
+@pytest.mark.parametrize("seed", [6, 7, 8])
+def test_the_scale_change_test_does_not_fire_on_plain_noise(seed):
+    """400 windows (800 m) of a map whose scale only random-walks as modelled: no false alarm (at most one), and
+    the filter does as well as without the test."""
+    with_test = FlowMapScaleFilter(FlowScaleConfig())
+    errors, _ = _fly(with_test, np.random.default_rng(seed), 1.0, n_facade=200, n_roof=200, drift_per_window=0.0)
+    without = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=False))
+    plain, _ = _fly(without, np.random.default_rng(seed), 1.0, n_facade=200, n_roof=200, drift_per_window=0.0)
+    assert with_test.n_scale_changes <= 1
+    assert np.max(np.abs(errors)) < np.max(np.abs(plain)) + 0.003

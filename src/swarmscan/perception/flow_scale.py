@@ -77,13 +77,28 @@ class FlowScaleConfig:
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
 
+    detect_scale_changes: bool = True
+    """Watch the flow windows for a run of same-signed innovations (a two-sided CUSUM test on the normalised
+    innovations) and, when it fires, give the map's scale ``scale_change_std`` more uncertainty: the map can
+    change scale within metres (a new stretch triangulated from a few noisy keyframe pairs: 4-9 % on the paper
+    flight's top row, where the flow was right to 0.2 %), far faster than its random walk allows, and the filter
+    then discounted window after window as noise."""
+    cusum_slack: float = 0.5
+    """CUSUM slack per window, in innovation standard deviations (the drift of the test under no change)."""
+    cusum_threshold: float = 3.0
+    """CUSUM decision threshold, in innovation standard deviations."""
+    scale_change_std: float = 0.03
+    """Uncertainty added to the map's scale when a change is detected (relative)."""
+
     def __post_init__(self) -> None:
         for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
-                     "new_map_prior_std"):
+                     "new_map_prior_std", "cusum_threshold", "scale_change_std"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
         if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
             raise ConfigError("flow_scale random walks must be >= 0")
+        if self.cusum_slack < 0:
+            raise ConfigError(f"flow_scale.cusum_slack must be >= 0, got {self.cusum_slack}")
 
 
 class FlowMapScaleFilter:
@@ -100,6 +115,9 @@ class FlowMapScaleFilter:
         """Product of every map correction applied from this filter."""
         self.n_new_maps = 0
         """How many times tracking resumed on a piece of map triangulated afresh."""
+        self.n_scale_changes = 0
+        """How many times the flow windows' CUSUM test found the map's scale changed."""
+        self._cusum = np.zeros(2)  # (rising, falling) sums of normalised innovations
 
     @property
     def flow_scale(self) -> float:
@@ -136,9 +154,25 @@ class FlowMapScaleFilter:
         if not (np.isfinite(ratio) and ratio > 0 and abs(ratio - 1.0) <= c.max_window_deviation):
             return False
         rel_std = c.window_disp_std_m / max(length_m, 1e-6)
-        ok = self._update(math.log(ratio), np.array([1.0, -1.0]), rel_std ** 2)
+        H = np.array([1.0, -1.0])
+        if c.detect_scale_changes:
+            self._watch_for_scale_change(math.log(ratio), H, rel_std ** 2)
+        ok = self._update(math.log(ratio), H, rel_std ** 2)
         self.n_flow_windows += ok
         return ok
+
+    def _watch_for_scale_change(self, y: float, H: np.ndarray, r: float) -> None:
+        """Two-sided CUSUM on this window's normalised innovation (clipped at the gate, so that one PnP jump
+        cannot fire it alone); when it fires, the map's scale gets ``scale_change_std`` more variance."""
+        c = self.config
+        z = (y - float(H @ self.x)) / math.sqrt(float(H @ self.P @ H) + r)
+        z = float(np.clip(z, -math.sqrt(_CHI2_1DOF_GATE), math.sqrt(_CHI2_1DOF_GATE)))
+        self._cusum = np.maximum(0.0, self._cusum + np.array([z, -z]) - c.cusum_slack)
+        if float(self._cusum.max()) > c.cusum_threshold:
+            self.P[1, 1] += c.scale_change_std ** 2
+            self._cusum[:] = 0.0
+            self.n_scale_changes += 1
+            logger.debug("map scale change detected by the flow windows (%d so far)", self.n_scale_changes)
 
     def observe_baro_window(self, slope: float, rel_std: float) -> bool:
         """One climb: barometric over visual height change (true / map length), with its relative error."""
@@ -171,6 +205,7 @@ class FlowMapScaleFilter:
         self.x[1] = 0.0
         self.P[0, 1] = self.P[1, 0] = 0.0
         self.P[1, 1] = self.config.new_map_prior_std ** 2
+        self._cusum[:] = 0.0
         self.n_new_maps += 1
 
     def proposed_correction(self) -> float | None:
