@@ -24,6 +24,12 @@ from a few keyframes placed by the flow and an IMU-predicted rotation, and a fra
 error over a metre's baseline puts its depths off by several per cent. ``new_map`` gives ``a`` its new-map prior again;
 without it, the first windows on such a piece (6-7 % off on the paper flight's back facade) were gated out as
 outliers against a map believed right to 1 %, and the drone flew on the wrong scale for metres.
+
+The map can also change scale within metres with no gap to tell: each stretch of it is triangulated from
+keyframe pairs ~0.6 m apart, placed to a few centimetres and tenths of a degree, so a stretch's landmarks can all
+come out several per cent off (4-9 % on the paper flight's top row). The windows then disagree with the filter
+one after another, by about twice their expected spread each; a two-sided CUSUM test on their normalised
+innovations notices the run and gives the map's scale its uncertainty back (``detect_scale_changes``).
 """
 
 from __future__ import annotations
