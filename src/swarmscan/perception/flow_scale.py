@@ -95,10 +95,15 @@ class FlowScaleConfig:
     """CUSUM decision threshold, in innovation standard deviations."""
     scale_change_std: float = 0.03
     """Uncertainty added to the map's scale when a change is detected (relative)."""
+    scale_change_max_flow_std: float = 0.01
+    """The test may fire only once the flow's scale is known to this (relative): before, a run of windows cannot
+    tell a change of the map from the flow's own error, and firing would hand the flow's error to the map (on the
+    rendered test sequence it fired after 10 windows at 1.8 % and the map was scaled 3 % more than without it)."""
 
     def __post_init__(self) -> None:
         for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
-                     "new_map_prior_std", "cusum_threshold", "scale_change_std"):
+                     "new_map_prior_std", "cusum_threshold", "scale_change_std",
+                     "scale_change_max_flow_std"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
         if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
@@ -174,7 +179,7 @@ class FlowMapScaleFilter:
         z = (y - float(H @ self.x)) / math.sqrt(float(H @ self.P @ H) + r)
         z = float(np.clip(z, -math.sqrt(_CHI2_1DOF_GATE), math.sqrt(_CHI2_1DOF_GATE)))
         self._cusum = np.maximum(0.0, self._cusum + np.array([z, -z]) - c.cusum_slack)
-        if float(self._cusum.max()) > c.cusum_threshold:
+        if float(self._cusum.max()) > c.cusum_threshold and math.sqrt(self.P[0, 0]) <= c.scale_change_max_flow_std:
             self.P[1, 1] += c.scale_change_std ** 2
             self._cusum[:] = 0.0
             self.n_scale_changes += 1
