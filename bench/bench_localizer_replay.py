@@ -48,6 +48,8 @@ FORMAT = "swarmscan-localizer-segment"
 
 @dataclass
 class _Window:
+    """One drone's recording over one window: its localizer pickled at the first frame, then every input."""
+
     drone_id: str
     t0_s: float
     t1_s: float
@@ -80,13 +82,14 @@ def record(args) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     recorded: dict[tuple[str, float], _Window] = {}
+    drones = set(args.drones.split(",")) if args.drones else None
 
     class RecordingLocalizer(DroneLocalizer):
         """The plain localizer, which also keeps its state at each window's start and its inputs in it."""
 
         def update(self, frame, telemetry):
             for t0, t1 in windows:
-                if t0 <= frame.t_s <= t1:
+                if t0 <= frame.t_s <= t1 and (drones is None or frame.drone_id in drones):
                     w = recorded.setdefault((frame.drone_id, t0), _Window(frame.drone_id, t0, t1))
                     if w.snapshot is None:
                         plain = DroneLocalizer.__new__(DroneLocalizer)
@@ -101,10 +104,7 @@ def record(args) -> None:
     run_simulation(scenario, out / "run", SimulationOptions(mode="lockstep", center=CenterConfig(max_mission_s=end_s),
                                                             localizer=localizer),
                    localizer_type=RecordingLocalizer)
-    drones = set(args.drones.split(",")) if args.drones else None
     for (drone_id, t0), w in sorted(recorded.items()):
-        if drones is not None and drone_id not in drones:
-            continue
         path = out / f"{drone_id}_{t0:.0f}.segment"
         tmp = path.with_suffix(".part")
         with open(tmp, "wb") as f:
