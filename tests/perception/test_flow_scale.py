@@ -129,6 +129,23 @@ def test_global_corrections_still_rescale_about_the_start_when_asked():
     assert factors and abs(float(np.prod(factors)) - 1.0 / 1.03) < 0.015
 
 
+def _windows_on(flt: FlowMapScaleFilter, rng: np.random.Generator, map_scale: float,
+                n: int) -> tuple[list[float], list[bool]]:
+    """``n`` level windows with a 1.02 flow over a map ``map_scale`` times too long, the filter's corrections
+    applied; returns the map's scale error after each window and whether the filter took each window."""
+    errors, accepted = [], []
+    for _ in range(n):
+        flt.predict(WINDOW_M, 2.0)
+        accepted.append(flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M),
+                                                WINDOW_M))
+        b = flt.proposed_correction()
+        if b is not None:
+            map_scale *= b
+            flt.map_rescaled(b)
+        errors.append(map_scale - 1.0)
+    return errors, accepted
+
+
 @pytest.mark.parametrize("told", [True, False])
 def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     """After the facade has taught the filter the flow scale, tracking resumes on a piece of map triangulated
@@ -141,17 +158,7 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     if told:
         flt.new_map()
         assert flt.n_new_maps == 1
-    map_scale = 0.94
-    errors, accepted = [], []
-    for _ in range(8):
-        flt.predict(WINDOW_M, 2.0)
-        accepted.append(flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M),
-                                                WINDOW_M))
-        b = flt.proposed_correction()
-        if b is not None:
-            map_scale *= b
-            flt.map_rescaled(b)
-        errors.append(map_scale - 1.0)
+    errors, accepted = _windows_on(flt, rng, 0.94, 8)
     assert abs(flt.flow_scale / 1.02 - 1.0) < 0.01  # the flow's scale is not dragged along
     if told:
         assert abs(errors[-1]) < 0.01, errors
@@ -168,16 +175,7 @@ def _step(detect: bool) -> tuple[list[float], int]:
     flt = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=detect))
     _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
     assert flt.n_scale_changes == 0
-    map_scale = 0.96
-    errors = []
-    for _ in range(10):
-        flt.predict(WINDOW_M, 2.0)
-        flt.observe_flow_window(1.02 / map_scale * (1.0 + 0.02 * rng.standard_normal() / WINDOW_M), WINDOW_M)
-        b = flt.proposed_correction()
-        if b is not None:
-            map_scale *= b
-            flt.map_rescaled(b)
-        errors.append(map_scale - 1.0)
+    errors, _ = _windows_on(flt, rng, 0.96, 10)
     assert abs(flt.flow_scale / 1.02 - 1.0) < 0.01  # the flow's scale is not dragged along
     return errors, flt.n_scale_changes
 
