@@ -38,7 +38,10 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import ConfigError
+from swarmscan.evaluation.trajectory import read_tum
+from swarmscan.geometry import Pose
 from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+from swarmscan.run_folder import RunFolder
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_error_budget import localizer_with_overrides, with_overrides  # noqa: E402
@@ -133,48 +136,44 @@ def _reconfigured(loc: DroneLocalizer, config: LocalizerConfig) -> DroneLocalize
 
 
 class _Truth:
-    """The run's true camera poses and surface (evaluation only)."""
+    """The run's true camera poses and surface (evaluation only), and the recorded flight's estimates."""
 
     def __init__(self, run: Path) -> None:
         import trimesh
         from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-        self.run = run
-        self.mesh = RayMeshIntersector(trimesh.load(run / "true_mesh.ply", force="mesh"))
-        self._poses: dict[str, dict[float, np.ndarray]] = {}
-        self._flown: dict[str, dict[float, np.ndarray]] = {}
+        self.run = RunFolder(run)
+        self.mesh = RayMeshIntersector(trimesh.load(self.run.true_mesh, force="mesh"))
+        self._by_time: dict[tuple[str, str], dict[float, Pose]] = {}
 
-    def flown(self, drone_id: str) -> dict[float, np.ndarray]:
-        """The estimated positions of the recorded flight (not truth: what the localizer said then), by time."""
-        if drone_id not in self._flown:
-            e = np.loadtxt(self.run / "trajectories" / f"{drone_id}.est.tum")
-            self._flown[drone_id] = {round(r[0], 2): r[1:4] for r in e}
-        return self._flown[drone_id]
+    def _poses(self, drone_id: str, kind: str) -> dict[float, Pose]:
+        if (drone_id, kind) not in self._by_time:
+            traj = read_tum(self.run.trajectory(drone_id, kind))
+            self._by_time[(drone_id, kind)] = {round(float(t), 2): p for t, p in zip(traj.t_s, traj.poses, strict=True)}
+        return self._by_time[(drone_id, kind)]
 
-    def pose(self, drone_id: str, t_s: float) -> np.ndarray | None:
-        """(8,) t x y z qx qy qz qw of the true camera at ``t_s``, or None."""
-        if drone_id not in self._poses:
-            g = np.loadtxt(self.run / "trajectories" / f"{drone_id}.gt.tum")
-            self._poses[drone_id] = {round(r[0], 2): r for r in g}
-        return self._poses[drone_id].get(round(t_s, 2))
+    def flown(self, drone_id: str) -> dict[float, Pose]:
+        """The recorded flight's estimated camera poses (what the localizer said then, not truth), by time."""
+        return self._poses(drone_id, "est")
 
-    def depth_ratio(self, est, q: np.ndarray, K) -> float:
+    def pose(self, drone_id: str, t_s: float) -> Pose | None:
+        """The true camera pose at ``t_s``, or None."""
+        return self._poses(drone_id, "gt").get(round(t_s, 2))
+
+    def depth_ratio(self, est, T_true: Pose, K) -> float:
         """Median over this frame's new landmarks of estimated / true depth (NaN without landmarks)."""
-        from scipy.spatial.transform import Rotation
-
         X = est.new_points_world
         if not len(X):
             return float("nan")
-        Pc = (X - est.T_world_cam.t) @ est.T_world_cam.R
-        u = K.fx * Pc[:, 0] / Pc[:, 2] + K.cx
-        v = K.fy * Pc[:, 1] / Pc[:, 2] + K.cy
-        R_true, c_true = Rotation.from_quat(q[4:8]).as_matrix(), q[1:4]
-        rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], axis=1) @ R_true.T
+        p_cam = est.T_world_cam.inverse().apply(X)
+        uv, _ = K.project(p_cam)
+        rays = np.stack([(uv[:, 0] - K.cx) / K.fx, (uv[:, 1] - K.cy) / K.fy, np.ones(len(uv))], axis=1) @ T_true.R.T
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        hit, idx, _ = self.mesh.intersects_location(np.repeat(c_true[None], len(rays), 0), rays, multiple_hits=False)
+        hit, idx, _ = self.mesh.intersects_location(np.repeat(T_true.t[None], len(rays), 0), rays,
+                                                    multiple_hits=False)
         z_true = np.full(len(X), np.nan)
-        z_true[idx] = ((hit - c_true) @ R_true)[:, 2]
-        ratio = Pc[:, 2] / z_true
+        z_true[idx] = T_true.inverse().apply(hit)[:, 2]
+        ratio = p_cam[:, 2] / z_true
         return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else float("nan")
 
 
@@ -186,15 +185,15 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
     for frame, telemetry in segment["inputs"]:
         est = loc.update(frame, telemetry)
         p_est.append((frame.t_s, est.T_world_cam.t))
-        q = truth.pose(segment["drone_id"], frame.t_s)
-        if q is None:
+        T_true = truth.pose(segment["drone_id"], frame.t_s)
+        if T_true is None:
             continue
         t.append(frame.t_s)
-        err.append(est.T_world_cam.t - q[1:4])
-        ratio.append(truth.depth_ratio(est, q, loc.intrinsics))
+        err.append(est.T_world_cam.t - T_true.t)
+        ratio.append(truth.depth_ratio(est, T_true, loc.intrinsics))
     t, err, ratio = np.array(t), np.array(err), np.array(ratio)
     flown = truth.flown(segment["drone_id"])
-    gaps = [np.linalg.norm(p - flown[round(ts, 2)]) for ts, p in p_est if round(ts, 2) in flown]
+    gaps = [np.linalg.norm(p - flown[round(ts, 2)].t) for ts, p in p_est if round(ts, 2) in flown]
     if len(t) == 0:
         raise ConfigError(f"segment {segment['drone_id']} {segment['t0_s']:.0f} s has no frame with a true pose")
     norm = np.linalg.norm(err, axis=1)

@@ -146,9 +146,12 @@ class FlowMapScaleFilter:
         self.P[1, 1] += c.map_drift_per_sqrt_m ** 2 * max(distance_m, 0.0)
         self.P[0, 0] += c.flow_drift_per_sqrt_s ** 2 * max(dt_s, 0.0)
 
+    def _innovation(self, y: float, H: np.ndarray, r: float) -> tuple[float, float]:
+        """An observation ``y = H x + noise(r)``'s innovation and its variance."""
+        return y - float(H @ self.x), float(H @ self.P @ H) + r
+
     def _update(self, y: float, H: np.ndarray, r: float) -> bool:
-        S = float(H @ self.P @ H) + r
-        innov = y - float(H @ self.x)
+        innov, S = self._innovation(y, H, r)
         if innov * innov > _CHI2_1DOF_GATE * S:
             return False
         K = self.P @ H / S
@@ -176,8 +179,9 @@ class FlowMapScaleFilter:
         """Two-sided CUSUM on this window's normalised innovation (clipped at the gate, so that one PnP jump
         cannot fire it alone); when it fires, the map's scale gets ``scale_change_std`` more variance."""
         c = self.config
-        z = (y - float(H @ self.x)) / math.sqrt(float(H @ self.P @ H) + r)
-        z = float(np.clip(z, -math.sqrt(_CHI2_1DOF_GATE), math.sqrt(_CHI2_1DOF_GATE)))
+        innov, S = self._innovation(y, H, r)
+        gate = math.sqrt(_CHI2_1DOF_GATE)
+        z = float(np.clip(innov / math.sqrt(S), -gate, gate))
         self._cusum = np.maximum(0.0, self._cusum + np.array([z, -z]) - c.cusum_slack)
         if float(self._cusum.max()) > c.cusum_threshold and math.sqrt(self.P[0, 0]) <= c.scale_change_max_flow_std:
             self.P[1, 1] += c.scale_change_std ** 2
