@@ -13,6 +13,7 @@ window's start and every frame and telemetry batch it received in the window; th
 the truth. ``replay`` restores each snapshot, gives it a variant of its configuration (``[section.]field=value``
 as for ``bench_error_budget.py --localizer``), feeds it the recorded inputs and scores it against the truth:
 MAE and maximum of the position error, the drift (the mean error over the last 3 s minus the first second's),
+the heading error over the last 3 s (camera yaw, estimate minus truth),
 and the depth of the landmarks it triangulates against the true surface (median of estimated over true depth,
 the true depth ray-cast through the landmark's pixel from the true camera: below 1, the map is too small). The
 empty variant (``""``) is the recorded flight itself, to the digit: a check that the replay is faithful.
@@ -39,7 +40,7 @@ import numpy as np
 
 from swarmscan.errors import ConfigError
 from swarmscan.evaluation.trajectory import read_tum
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Pose, camera_yaw_rad, wrap_angle
 from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
 from swarmscan.run_folder import RunFolder
 
@@ -181,7 +182,7 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
     """One segment with one variant: the scores (see the module docstring)."""
     loc = pickle.loads(segment["snapshot"])
     loc = _reconfigured(loc, localizer_with_overrides(overrides, loc.config))
-    t, err, ratio, p_est = [], [], [], []
+    t, err, yaw_err, ratio, p_est = [], [], [], [], []
     for frame, telemetry in segment["inputs"]:
         est = loc.update(frame, telemetry)
         p_est.append((frame.t_s, est.T_world_cam.t))
@@ -190,6 +191,7 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
             continue
         t.append(frame.t_s)
         err.append(est.T_world_cam.t - T_true.t)
+        yaw_err.append(wrap_angle(camera_yaw_rad(est.T_world_cam.R) - camera_yaw_rad(T_true.R)))
         ratio.append(truth.depth_ratio(est, T_true, loc.intrinsics))
     t, err, ratio = np.array(t), np.array(err), np.array(ratio)
     flown = truth.flown(segment["drone_id"])
@@ -197,9 +199,11 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
     if len(t) == 0:
         raise ConfigError(f"segment {segment['drone_id']} {segment['t0_s']:.0f} s has no frame with a true pose")
     norm = np.linalg.norm(err, axis=1)
-    drift = np.linalg.norm(err[t >= t[-1] - 3.0].mean(axis=0) - err[t <= t[0] + 1.0].mean(axis=0))
+    end = t >= t[-1] - 3.0
+    drift = np.linalg.norm(err[end].mean(axis=0) - err[t <= t[0] + 1.0].mean(axis=0))
     finite = ratio[np.isfinite(ratio)]
     return {"mae_m": float(norm.mean()), "max_m": float(norm.max()), "drift_m": float(drift),
+            "yaw_end_deg": float(np.degrees(np.mean(np.asarray(yaw_err)[end]))),
             "depth_ratio_median": float(np.median(finite)) if finite.size else float("nan"),
             "from_flown_m": float(np.max(gaps)) if gaps else float("nan"),
             "depth_ratio_spread": float(np.percentile(finite, 90) - np.percentile(finite, 10)) if finite.size
@@ -218,7 +222,7 @@ def replay(args) -> None:
     truth = _Truth(folder / "run")
     scores: dict[tuple[int, str], dict] = {}
     print(f"{'segment':10s} {'variant':44s} {'MAE m':>6s} {'max m':>6s} {'drift m':>7s} "
-          f"{'depth est/true (p90-p10)':>24s}")
+          f"{'yaw end deg':>11s} {'depth est/true (p90-p10)':>24s}")
     for path in paths:
         with open(path, "rb") as f:
             segment = pickle.load(f)
@@ -229,7 +233,8 @@ def replay(args) -> None:
             s = replay_segment(segment, truth, v)
             scores[(i, path.stem)] = s
             print(f"{path.stem:10s} {' '.join(v) or '(as recorded)':44s} {s['mae_m']:6.3f} {s['max_m']:6.3f} "
-                  f"{s['drift_m']:7.3f} {s['depth_ratio_median']:12.3f} ({s['depth_ratio_spread']:.3f})"
+                  f"{s['drift_m']:7.3f} {s['yaw_end_deg']:+11.2f} {s['depth_ratio_median']:12.3f} "
+                  f"({s['depth_ratio_spread']:.3f})"
                   f"   {time.perf_counter() - t_wall:.0f} s", flush=True)
             if not v and s["from_flown_m"] > 1e-5:
                 print(f"  warning: replayed as recorded, {path.stem} is up to {s['from_flown_m']:.2g} m from the "
@@ -238,7 +243,8 @@ def replay(args) -> None:
     for i, v in enumerate(variants):
         s = [scores[(i, p.stem)] for p in paths]
         print(f"  {' '.join(v) or '(as recorded)':52s} MAE {np.mean([x['mae_m'] for x in s]):.3f}  "
-              f"max {np.mean([x['max_m'] for x in s]):.3f}  drift {np.mean([x['drift_m'] for x in s]):.3f}")
+              f"max {np.mean([x['max_m'] for x in s]):.3f}  drift {np.mean([x['drift_m'] for x in s]):.3f}  "
+              f"|yaw end| {np.mean([abs(x['yaw_end_deg']) for x in s]):.2f} deg")
 
 
 def main() -> None:

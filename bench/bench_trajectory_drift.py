@@ -17,12 +17,9 @@ from pathlib import Path
 import numpy as np
 
 
-def _yaw(R: np.ndarray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))  # direction of the camera's x axis
-
-
 def main() -> None:
     from swarmscan.evaluation.trajectory import associate, read_tum
+    from swarmscan.geometry import camera_yaw_rad
     from swarmscan.run_folder import RunFolder
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,7 +32,7 @@ def main() -> None:
         est, gt = read_tum(est_path), read_tum(rf.trajectory(drone, "gt"))
         ie, ig = associate(est.t_s, gt.t_s)
         err = est.positions[ie] - gt.positions[ig]
-        yaw_err = np.degrees([np.angle(np.exp(1j * (_yaw(est.poses[a].R) - _yaw(gt.poses[b].R))))
+        yaw_err = np.degrees([np.angle(np.exp(1j * (camera_yaw_rad(est.poses[a].R) - camera_yaw_rad(gt.poses[b].R))))
                               for a, b in zip(ie, ig, strict=True)])
         norm = np.linalg.norm(err, axis=1)
         print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m; first pose's error "

@@ -3,7 +3,7 @@ import pytest
 
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import CameraIntrinsics, Pose, look_at
-from swarmscan.geometry.se3 import R_world_cam_from_yaw_pitch
+from swarmscan.geometry.se3 import R_world_cam_from_yaw_pitch, camera_yaw_rad
 
 
 def test_facing_front_facade_looks_along_plus_y_with_image_down_world_down():
@@ -18,6 +18,12 @@ def test_nadir_image_top_points_along_heading():
     R = R_world_cam_from_yaw_pitch(0.3, -np.pi / 2)
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(-R[:, 1], [np.cos(0.3), np.sin(0.3), 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("pitch", [0.0, -0.6, -np.pi / 2])
+def test_camera_yaw_is_the_heading_at_any_pitch_straight_down_too(pitch):
+    for yaw in (0.3, -2.9, 3.1):
+        assert camera_yaw_rad(R_world_cam_from_yaw_pitch(yaw, pitch)) == pytest.approx(yaw, abs=1e-12)
 
 
 @pytest.mark.parametrize("yaw,pitch,roll", [(0.1, 0.2, 0.0), (-2.5, -0.7, 0.05), (1.0, -1.2, -0.1)])

@@ -44,6 +44,13 @@ def R_world_cam_from_yaw_pitch(yaw_rad: float, pitch_rad: float, roll_rad: float
     return R
 
 
+def camera_yaw_rad(R_world_cam: np.ndarray) -> float:
+    """The camera's yaw (as in :func:`R_world_cam_from_yaw_pitch`) from its x axis, which stays horizontal without
+    roll: the same at any pitch, straight down too (where the optical axis gives none)."""
+    x = np.asarray(R_world_cam)[:, 0]
+    return float(np.arctan2(x[0], -x[1]))
+
+
 def yaw_pitch_roll_from_R_world_cam(R: np.ndarray) -> tuple[float, float, float]:
     """Inverse of :func:`R_world_cam_from_yaw_pitch` (away from the nadir singularity for yaw)."""
     z = R[:, 2]

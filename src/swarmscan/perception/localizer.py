@@ -28,7 +28,7 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, InputDataError
-from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, wrap_angle
+from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, camera_yaw_rad, wrap_angle
 from swarmscan.perception.features import to_gray
 from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
@@ -175,12 +175,6 @@ class PoseEstimate:
     @property
     def yaw_rad(self) -> float:
         return self.T_world_cam.yaw_pitch_roll()[0]
-
-
-def _camera_yaw(R_world_cam: np.ndarray) -> float:
-    """The camera's yaw from its x axis, which stays horizontal: the same at any pitch, straight down too."""
-    x = R_world_cam[:, 0]
-    return float(np.arctan2(x[0], -x[1]))
 
 
 def _rot_angle(R: np.ndarray) -> float:
@@ -432,7 +426,7 @@ class DroneLocalizer:
             return
         if np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:  # the x axis far from horizontal: rolled, no yaw
             return
-        self._pnp_yaw = _camera_yaw(R_pnp)
+        self._pnp_yaw = camera_yaw_rad(R_pnp)
         self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
                             np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
 
@@ -470,7 +464,7 @@ class DroneLocalizer:
         fix = nadir_line_heading_error(gray, self.R_world_cam, hc)
         if fix is None:
             return None
-        true_yaw = wrap_angle(_camera_yaw(self.R_world_cam) - fix.error_rad)
+        true_yaw = wrap_angle(camera_yaw_rad(self.R_world_cam) - fix.error_rad)
         return self._heading_fix(true_yaw, hc.line_fix_std_deg, "line", t_s,
                                  f"{fix.n_segments} line segments, {fix.length_px:.0f} px")
 
