@@ -151,9 +151,9 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     """After the facade has taught the filter the flow scale, tracking resumes on a piece of map triangulated
     afresh 6 % short (as on the paper flight's back facade): told so, the filter corrects it within a few
     windows; not told, it believes the map right to 1 % and gates the windows out as outliers (the scale-change
-    test, which would catch this too, is off here to show the new-piece reset alone)."""
+    test, off by default, would catch this too)."""
     rng = np.random.default_rng(4)
-    flt = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=False))
+    flt = FlowMapScaleFilter(FlowScaleConfig())
     _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
     if told:
         flt.new_map()
@@ -197,7 +197,7 @@ def test_a_sudden_change_of_the_map_scale_is_found_by_the_flow_windows():
 def test_the_scale_change_test_does_not_fire_on_plain_noise(seed):
     """400 windows (800 m) of a map whose scale only random-walks as modelled: no false alarm (at most one), and
     the filter does as well as without the test."""
-    with_test = FlowMapScaleFilter(FlowScaleConfig())
+    with_test = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=True))
     errors, _ = _fly(with_test, np.random.default_rng(seed), 1.0, n_facade=200, n_roof=200, drift_per_window=0.0)
     without = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=False))
     plain, _ = _fly(without, np.random.default_rng(seed), 1.0, n_facade=200, n_roof=200, drift_per_window=0.0)

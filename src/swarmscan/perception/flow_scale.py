@@ -29,7 +29,9 @@ The map can also change scale within metres with no gap to tell: each stretch of
 keyframe pairs ~0.6 m apart, placed to a few centimetres and tenths of a degree, so a stretch's landmarks can all
 come out several per cent off (4-9 % on the paper flight's top row). The windows then disagree with the filter
 one after another, by about twice their expected spread each; a two-sided CUSUM test on their normalised
-innovations notices the run and gives the map's scale its uncertainty back (``detect_scale_changes``).
+innovations notices the run and gives the map's scale its uncertainty back (``detect_scale_changes``). Off by
+default: replayed on recorded stretches it helped the top rows, but in closed-loop flights of three seeds of the
+paper scenario it did not (mean MAE 0.85 m without it, 0.96 m with it; see the README).
 """
 
 from __future__ import annotations
@@ -83,12 +85,13 @@ class FlowScaleConfig:
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
 
-    detect_scale_changes: bool = True
+    detect_scale_changes: bool = False
     """Watch the flow windows for a run of same-signed innovations (a two-sided CUSUM test on the normalised
     innovations) and, when it fires, give the map's scale ``scale_change_std`` more uncertainty: the map can
     change scale within metres (a new stretch triangulated from a few noisy keyframe pairs: 4-9 % on the paper
     flight's top row, where the flow was right to 0.2 %), far faster than its random walk allows, and the filter
-    then discounted window after window as noise."""
+    then discounted window after window as noise. Off by default: not better in closed-loop flights (module
+    docstring)."""
     cusum_slack: float = 0.5
     """CUSUM slack per window, in innovation standard deviations (the drift of the test under no change)."""
     cusum_threshold: float = 3.0
