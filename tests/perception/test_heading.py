@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from swarmscan.errors import ConfigError
-from swarmscan.geometry import Pose
+from swarmscan.geometry import Pose, camera_yaw_rad, wrap_angle
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, wall_heading_error
 from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
 
@@ -220,3 +220,37 @@ def test_line_fixes_from_several_localizer_threads_at_once(small_world):
     for t in threads:
         t.join()
     assert all(f is not None and abs(math.degrees(f.error_rad)) < 0.1 for k in range(3) for f in results[k])
+
+
+def test_re_found_rows_hold_the_heading_over_a_roof_without_edges(small_world):
+    """A snake looking down over the middle of the roof, its gyro drifting 0.1 deg/s that the filter does not know
+    and no edge used: each row re-finds the previous one, and the yaw of that pose on the older map ties its
+    heading to the older row's; without it the heading drifts with the gyro."""
+    from seqgen import TelemetryNoise, make_sequence
+
+    scn, world, renderer = small_world
+    z = scn.world_config().size_m[2] + 4.0
+    wp = np.array([[2.5, 3.0, z], [9.5, 3.0, z], [9.5, 4.5, z], [2.5, 4.5, z], [2.5, 6.0, z], [9.5, 6.0, z]])
+    seq = make_sequence(renderer, scn.camera, wp, math.pi / 2, -math.pi / 2, speed_mps=1.0, fps=scn.frame_rate_hz,
+                        telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(yaw_drift_dps=0.1), seed=6)
+    late = slice(2 * len(seq.frames) // 3, None)  # the last row
+
+    def run(anchor_yaw_std_deg: float):
+        cfg = LocalizerConfig(anchor_yaw_std_deg=anchor_yaw_std_deg,
+                              heading=HeadingConfig(use_line_fixes=False, use_wall_fixes=False))
+        loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0], cfg)
+        yaw_err, refound = [], 0
+        for f, tms, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True):
+            e = loc.update(f, tms)
+            refound += e.n_refound
+            yaw_err.append(math.degrees(wrap_angle(camera_yaw_rad(e.T_world_cam.R) - camera_yaw_rad(T.R))))
+        return np.abs(np.array(yaw_err)[late]).mean(), refound
+
+    err, refound = run(0.3)
+    err_off, _ = run(0.0)
+    print(f"re-found {refound} landmarks; last row |yaw err| {err:.2f} deg, without the anchors' yaw {err_off:.2f} deg")
+    assert refound >= 50
+    assert err < 0.4  # 0.26 measured
+    assert err_off > 0.7  # 0.90 measured
+    with pytest.raises(ConfigError):
+        LocalizerConfig(anchor_yaw_std_deg=-0.5)

@@ -100,6 +100,17 @@ class LocalizerConfig:
     """Re-found older landmarks needed to pull the pose back onto the older map."""
     anchor_position_std_m: float = 0.01
     """Standard deviation of a pose from re-found older landmarks, metres."""
+    anchor_yaw_std_deg: float = 0.0
+    """Standard deviation of the camera yaw of a pose from re-found older landmarks as an observation of the IMU
+    bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
+    roof's middle, where no wall or roof edge fixes the heading, each snake row's heading is tied to the previous
+    row's instead of drifting with the gyro's unknown rate. Off by default: it holds the heading on a replayed
+    roof stretch (0.5: the paper flight's d1, MAE over 300 s 1.02 -> 0.73 m), but two closed-loop flights were
+    not better (README)."""
+    anchor_yaw_max_tilt_deg: float = 20.0
+    """The anchor's yaw is used only while the optical axis is within this of straight down, degrees (looking
+    down at a plane, the yaw is the image's in-plane rotation, which PnP gets well; facing a facade, it trades
+    against the lateral position, and the walls give the heading there)."""
     height_rebase_after: int = 15
     """After this many consecutive gated-out height samples (e.g. flying over the roof edge), the height
     reference is re-based to the current estimate."""
@@ -121,6 +132,9 @@ class LocalizerConfig:
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
             raise ConfigError(f"pnp_min_points must be >= 6, got {self.pnp_min_points}")
+        if self.anchor_yaw_std_deg < 0 or not 0 <= self.anchor_yaw_max_tilt_deg <= 90:
+            raise ConfigError(f"anchor_yaw_std_deg must be >= 0 (0: off) and anchor_yaw_max_tilt_deg in [0, 90], got "
+                              f"{self.anchor_yaw_std_deg} and {self.anchor_yaw_max_tilt_deg}")
 
 
 @dataclass(frozen=True)
@@ -430,6 +444,18 @@ class DroneLocalizer:
         self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
                             np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
 
+    def _anchor_yaw(self, R_pnp: np.ndarray) -> None:
+        """The yaw of a pose on re-found older landmarks as an observation of the IMU bias (see
+        ``LocalizerConfig.anchor_yaw_std_deg``)."""
+        c = self.config
+        if c.anchor_yaw_std_deg <= 0 or self.heading is None or self._last_att is None:
+            return
+        tilt = np.degrees(np.arccos(np.clip(-R_pnp[2, 2], -1.0, 1.0)))  # optical axis (z) from straight down
+        if tilt > c.anchor_yaw_max_tilt_deg or np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:
+            return
+        self.heading.update(wrap_angle(self._frame_yaw_imu - camera_yaw_rad(R_pnp)), np.radians(c.anchor_yaw_std_deg),
+                            source="anchor")
+
     def _wall_fix(self, wall_points_world: np.ndarray, pitch_rad: float, t_s: float) -> Pose | None:
         """Heading from the wall in view; the map built since the last fix turns with it.
 
@@ -735,6 +761,7 @@ class DroneLocalizer:
             if n_refound >= c.anchor_min_points:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
                 if ok:
+                    self._anchor_yaw(R_wc)
                     T_young = T_vis if T_vis is not None else T  # this keyframe's pose in the younger map
                     R_wc = self._fused_rotation(R_wc, R_pred, 0.0)
                     c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl],
