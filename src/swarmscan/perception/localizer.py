@@ -105,8 +105,8 @@ class LocalizerConfig:
     bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
     roof's middle, where no wall or roof edge fixes the heading, each snake row's heading is tied to the previous
     row's instead of drifting with the gyro's unknown rate. Off by default: it holds the heading on a replayed
-    roof stretch (0.5: the paper flight's d1, MAE over 300 s 1.02 -> 0.73 m), but two closed-loop flights were
-    not better (README)."""
+    roof stretch (0.5: the paper flight's d1, MAE over 300 s 1.02 -> 0.73 m), but closed-loop flights of three
+    seeds were not better (README)."""
     anchor_yaw_max_tilt_deg: float = 20.0
     """The anchor's yaw is used only while the optical axis is within this of straight down, degrees (looking
     down at a plane, the yaw is the image's in-plane rotation, which PnP gets well; facing a facade, it trades
