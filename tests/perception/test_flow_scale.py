@@ -151,9 +151,9 @@ def test_a_new_piece_of_map_has_its_scale_learnt_afresh(told):
     """After the facade has taught the filter the flow scale, tracking resumes on a piece of map triangulated
     afresh 6 % short (as on the paper flight's back facade): told so, the filter corrects it within a few
     windows; not told, it believes the map right to 1 % and gates the windows out as outliers (the scale-change
-    test, off by default, would catch this too)."""
+    test, off here as by default, would catch this too)."""
     rng = np.random.default_rng(4)
-    flt = FlowMapScaleFilter(FlowScaleConfig())
+    flt = FlowMapScaleFilter(FlowScaleConfig(detect_scale_changes=False))
     _fly(flt, rng, 1.02, n_facade=100, n_roof=0, drift_per_window=0.0)
     if told:
         flt.new_map()
