@@ -450,8 +450,8 @@ class DroneLocalizer:
         c = self.config
         if c.anchor_yaw_std_deg <= 0 or self.heading is None or self._last_att is None:
             return
-        tilt = np.degrees(np.arccos(np.clip(-R_pnp[2, 2], -1.0, 1.0)))  # optical axis (z) from straight down
-        if tilt > c.anchor_yaw_max_tilt_deg or np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:
+        looking_down = -R_pnp[2, 2] >= np.cos(np.radians(c.anchor_yaw_max_tilt_deg))  # as the line fixes test it
+        if not looking_down or np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:
             return
         self.heading.update(wrap_angle(self._frame_yaw_imu - camera_yaw_rad(R_pnp)), np.radians(c.anchor_yaw_std_deg),
                             source="anchor")
