@@ -250,7 +250,10 @@ def test_re_found_rows_hold_the_heading_over_a_roof_without_edges(small_world):
     err_off, _ = run(0.0)
     print(f"re-found {refound} landmarks; last row |yaw err| {err:.2f} deg, without the anchors' yaw {err_off:.2f} deg")
     assert refound >= 50
-    assert err < 0.4  # 0.26 measured
-    assert err_off > 0.7  # 0.90 measured
+    # measured 0.58 and 1.16 deg (0.26 and 0.90 before the first map took its rotation from the essential matrix:
+    # its heading then started 0.25 deg off, against the gyro's drift, which happened to help)
+    assert err < 0.75
+    assert err_off > 1.0
+    assert err < 0.6 * err_off
     with pytest.raises(ConfigError):
         LocalizerConfig(anchor_yaw_std_deg=-0.5)

@@ -95,3 +95,45 @@ def test_a_localizer_pickled_mid_flight_goes_on_exactly_as_the_original(snake_se
         assert np.array_equal(a.T_world_cam.t, b.T_world_cam.t) and np.array_equal(a.T_world_cam.R, b.T_world_cam.R)
         assert a.status == b.status and np.array_equal(a.new_points_world, b.new_points_world)
     assert copy.landmarks.n == loc.landmarks.n
+
+
+def _bootstrap_depth_ratio(seq, config) -> float:
+    """Median over the first triangulated tracks of estimated over true depth (the first map's scale)."""
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0], config)
+    for k, (frame, tm) in enumerate(zip(seq.frames, seq.telemetry, strict=True)):
+        est = loc.update(frame, tm)
+        if len(est.track_px):
+            px = np.round(est.track_px).astype(int)
+            z_true = seq.depth_true[k][px[:, 1], px[:, 0]]
+            ok = np.isfinite(z_true) & (z_true > 0) & (est.track_inv_depth > 1e-6)
+            return float(np.median(1.0 / est.track_inv_depth[ok] / z_true[ok]))
+    raise AssertionError("no landmark was triangulated")
+
+
+def test_the_first_map_takes_its_rotation_from_the_essential_matrix_not_the_imu(small_world):
+    """The first map's scale is the telemetry's over the bootstrap baseline only if the two views' relative
+    rotation is right: the IMU's, off by tenths of a degree at a parallax of a few degrees, puts every depth off
+    by per cents; the essential matrix's is right to hundredths."""
+    import dataclasses
+
+    from conftest import DISTANCE_M
+    from seqgen import TelemetryNoise, front_snake, make_sequence
+
+    from swarmscan.perception.localizer import LocalizerConfig
+
+    scn, _, renderer = small_world
+    # the flow exact, the IMU's attitude noisy: only the rotation can put the first map off scale
+    noise = dataclasses.replace(TelemetryNoise(), flow_scale_error=0.0, flow_noise_mps=0.01, attitude_noise_deg=0.6)
+    worst_e, worst_imu = 0.0, 0.0
+    for seed in (1, 2, 3):
+        seq = make_sequence(renderer, scn.camera, front_snake(1.0, 5.0, 1.5, 1, 1.5, DISTANCE_M), np.pi / 2, 0.0,
+                            speed_mps=1.0, fps=scn.frame_rate_hz, telemetry_hz=scn.sensors.telemetry_rate_hz,
+                            noise=noise, seed=seed, keep_depth=True)
+        r_e = _bootstrap_depth_ratio(seq, LocalizerConfig())
+        r_imu = _bootstrap_depth_ratio(seq, LocalizerConfig(two_view_from_essential=False))
+        print(f"seed {seed}: first map's depth / true depth {r_e:.4f} (essential matrix), {r_imu:.4f} (IMU)")
+        worst_e, worst_imu = max(worst_e, abs(r_e - 1)), max(worst_imu, abs(r_imu - 1))
+    assert worst_e < 0.02
+    assert worst_e < 0.5 * worst_imu

@@ -35,7 +35,7 @@ from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_lin
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
 from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
 from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
-from swarmscan.perception.vo import VisualOdometry, VOConfig
+from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +75,13 @@ class LocalizerConfig:
     bootstrap_baseline_m: float = 0.8
     """The first landmarks are triangulated once the drone has moved this far from its start (the map's
     scale comes from the telemetry over this baseline, so longer is better), metres."""
+    two_view_from_essential: bool = True
+    """A keyframe that PnP could not place (the bootstrap, or no landmark in view) takes its rotation and the
+    direction of its baseline from the previous keyframe from the essential matrix between the two (the
+    baseline's length from the filter, i.e. the telemetry) before its tracks are triangulated; else both come
+    from the IMU and the filter. The IMU's relative yaw between two frames a second apart is off by 0.3-0.6
+    degrees, which at the bootstrap's parallax of ~8 degrees put the whole first map 5-11 % off scale on the
+    paper flight (the first row flies on that scale until the first climb)."""
     heading: HeadingConfig = field(default_factory=HeadingConfig)
     """IMU yaw bias and drift rate, and the wall fixes that observe them."""
     min_parallax_rad: float = np.radians(1.5)
@@ -434,13 +441,22 @@ class DroneLocalizer:
         return R_pnp @ Rotation.from_rotvec(self._rot_corr).as_matrix()
 
     def _learn_yaw_bias(self, R_pnp: np.ndarray) -> None:
-        """The PnP yaw as a weak observation of the IMU bias (it is relative to the drone's own map)."""
+        """The PnP yaw as a weak observation of the IMU bias (it is relative to the drone's own map).
+
+        Not before the first absolute fix (wall or roof line): until then the map's heading is the placement's,
+        so its yaw says nothing of the placement error — yet at 5 frames/s the loose observations added up to a
+        bias known to half a degree within seconds, and the first wall fix of a drone placed 5.6 degrees off
+        was gated out as an outlier three times (paper flight, seed 3: 1.6 m of lateral error on the first row)."""
         self._pnp_yaw = None
         if self._last_att is None or self.heading is None:
             return
         if np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:  # the x axis far from horizontal: rolled, no yaw
             return
         self._pnp_yaw = camera_yaw_rad(R_pnp)
+        hc = self.config.heading
+        if self.heading.n_wall_fixes + self.heading.n_line_fixes == 0 and hc.use_wall_fixes \
+                and not hc.pnp_yaw_before_first_fix:
+            return
         self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
                             np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
 
@@ -665,6 +681,25 @@ class DroneLocalizer:
             found_px.append((u - r + x0 + dx, v - r + y0 + dy))
         return np.asarray(found_ids, np.int64), np.asarray(found_px, float).reshape(-1, 2)
 
+    def _two_view_pose(self, T_ref: Pose, ref_px: np.ndarray, px: np.ndarray, T_now: Pose) -> Pose:
+        """This keyframe's pose relative to the reference keyframe ``T_ref`` from the essential matrix (rotation and
+        the baseline's direction), the baseline's length from the filter's ``T_now``; ``T_now`` itself when the
+        essential matrix is not trusted or disagrees with the IMU. ``ref_px`` (NaN where a track was not in the
+        reference view) and ``px``: (N, 2)."""
+        vc = self.config.vo
+        ok = np.isfinite(ref_px[:, 0])
+        rel = relative_pose(ref_px[ok], px[ok], self.intrinsics, vc.ransac_threshold_px, vc.ransac_confidence,
+                            vc.min_inliers, vc.distance_thresh, method=cv2.USAC_MAGSAC)
+        if not rel.ok:
+            logger.debug("two-view pose: essential matrix not trusted (%d inliers), IMU rotation kept", rel.n_inliers)
+            return T_now
+        R_new = T_ref.R @ rel.R_a_b
+        if _rot_angle(R_new.T @ T_now.R) > self.config.pnp_max_rotation_jump_rad:
+            logger.debug("two-view pose: essential-matrix rotation too far from the IMU's, IMU rotation kept")
+            return T_now
+        length = float(np.linalg.norm(T_now.t - T_ref.t))
+        return Pose(R_new, T_ref.t + length * (T_ref.R @ rel.t_a_b_dir))
+
     def _undistort(self, image: np.ndarray) -> np.ndarray:
         """The image as the ideal pinhole camera with the same K would see it (identity without distortion)."""
         if not self.intrinsics.has_distortion:
@@ -801,6 +836,8 @@ class DroneLocalizer:
                 else:
                     ref_pose = self._boot[0]
                     ref_px = np.array([self._boot[1].get(int(i), (np.nan, np.nan)) for i in tracks.ids], float)
+            if T_vis is None and ref_pose is not None and ref_px is not None and c.two_view_from_essential:
+                T_tri = self._two_view_pose(ref_pose, ref_px, tracks.px.astype(float), T_tri)
             if ref_pose is not None and ref_px is not None and len(tracks):
                 has_prev = np.isfinite(ref_px[:, 0])
                 idx = np.flatnonzero(has_prev)

@@ -73,8 +73,12 @@ class RelativePose:
 
 def relative_pose(pts_a: np.ndarray, pts_b: np.ndarray, intrinsics: CameraIntrinsics,
                   threshold_px: float = 1.0, confidence: float = 0.999, min_inliers: int = 30,
-                  distance_thresh: float = 1000.0) -> RelativePose:
-    """Relative pose of view b in view a from matched pixels (N, 2) by 5-point RANSAC + recoverPose."""
+                  distance_thresh: float = 1000.0, method: int = cv2.RANSAC) -> RelativePose:
+    """Relative pose of view b in view a from matched pixels (N, 2) by 5-point RANSAC + recoverPose.
+
+    ``method``: OpenCV's robust estimator. Plain RANSAC returns the best minimal sample's model unrefined (on a
+    bootstrap pair of the paper flight 0.2-0.6 degrees off, depending on the threshold); ``cv2.USAC_MAGSAC``
+    refines it on the inliers (0.02 degrees) for a few milliseconds more."""
     n = len(pts_a)
     fail = RelativePose(False, np.eye(3), np.zeros(3), 0, np.zeros(n, bool))
     if n < max(8, min_inliers):
@@ -82,7 +86,7 @@ def relative_pose(pts_a: np.ndarray, pts_b: np.ndarray, intrinsics: CameraIntrin
     K = intrinsics.K
     a = np.ascontiguousarray(pts_a, np.float64).reshape(-1, 2)
     b = np.ascontiguousarray(pts_b, np.float64).reshape(-1, 2)
-    E, mask = cv2.findEssentialMat(a, b, K, method=cv2.RANSAC, prob=confidence, threshold=threshold_px)
+    E, mask = cv2.findEssentialMat(a, b, K, method=method, prob=confidence, threshold=threshold_px)
     if E is None or E.shape != (3, 3):
         return fail
     # OpenCV 5: distanceThresh must be passed by keyword, or far points are all rejected
