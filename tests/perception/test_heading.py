@@ -81,13 +81,13 @@ def test_heading_config_rejects_nonsense():
         HeadingConfig(min_points=2)
 
 
-def _localize_with_yaw_error(seq, yaw_error_deg: float, use_wall_fixes: bool):
+def _localize_with_yaw_error(seq, yaw_error_deg: float, use_wall_fixes: bool, **heading):
     """Placed with a yaw error the drone does not know of: its IMU reports the planned heading at start."""
     off = math.radians(yaw_error_deg)
     T0 = seq.T_world_cam_true[0]
     yaw, pitch, _ = T0.yaw_pitch_roll()
     loc = DroneLocalizer(seq.intrinsics, Pose.from_yaw_pitch(T0.t, yaw + off, pitch),
-                         LocalizerConfig(heading=HeadingConfig(use_wall_fixes=use_wall_fixes)))
+                         LocalizerConfig(heading=HeadingConfig(use_wall_fixes=use_wall_fixes, **heading)))
     pos_err, yaw_err = [], []
     for f, tms, T in zip(seq.frames, seq.telemetry, seq.T_world_cam_true, strict=True):
         tms = [dataclasses.replace(tm, attitude_rpy_rad=np.asarray(tm.attitude_rpy_rad) + [0.0, 0.0, off])
@@ -109,6 +109,22 @@ def test_wall_fixes_remove_a_placement_yaw_error(snake_sequence):
     assert np.abs(yaw_err[late]).mean() < 1.0
     assert np.abs(yaw_err_off[late]).mean() > 2.0  # the map alone keeps the heading it was told
     assert err.mean() < 0.8 * err_off.mean()
+
+
+def test_the_first_wall_fix_is_not_refused_for_a_heading_only_the_map_vouched_for(snake_sequence):
+    """Placed 6 degrees off: before the first wall fix the map's heading is the placement's, so the PnP yaw on it
+    must not make the bias look known, or the first fixes are gated out as outliers."""
+    seq = snake_sequence
+    first = slice(len(seq.frames) // 16, len(seq.frames) // 4)  # the first row, after the first fix (1.8 s)
+    _, err, yaw_err = _localize_with_yaw_error(seq, 6.0, use_wall_fixes=True)
+    _, err_old, yaw_err_old = _localize_with_yaw_error(seq, 6.0, use_wall_fixes=True, pnp_yaw_before_first_fix=True)
+    print(f"6 deg placement error, first row: MAE {err[first].mean():.3f} m, |yaw err| "
+          f"{np.abs(yaw_err[first]).mean():.2f} deg; with the PnP yaw before the first fix {err_old[first].mean():.3f}"
+          f" m, {np.abs(yaw_err_old[first]).mean():.2f} deg")
+    # measured 0.73 against 1.26 deg, MAE 0.062 against 0.097 m: the first fix is weighed as the placement's
+    # uncertainty says (at 8 degrees off the first three fixes were gated out)
+    assert np.abs(yaw_err[first]).mean() < 0.75 * np.abs(yaw_err_old[first]).mean()
+    assert err[first].mean() < err_old[first].mean()
 
 
 def test_wall_rejections_are_counted_apart_from_pnp_observations():
