@@ -82,6 +82,10 @@ class LocalizerConfig:
     from the IMU and the filter. The IMU's relative yaw between two frames a second apart is off by 0.3-0.6
     degrees, which at the bootstrap's parallax of ~8 degrees put the whole first map 5-11 % off scale on the
     paper flight (the first row flies on that scale until the first climb)."""
+    two_view_max_direction_deg: float = 15.0
+    """The essential matrix's baseline direction must agree with the filter's to within this, degrees, else the
+    two-view pose is not used (the views are a rotation apart, as while the gimbal turns, or a too short
+    baseline: the essential matrix is then degenerate and its direction arbitrary)."""
     heading: HeadingConfig = field(default_factory=HeadingConfig)
     """IMU yaw bias and drift rate, and the wall fixes that observe them."""
     min_parallax_rad: float = np.radians(1.5)
@@ -139,6 +143,8 @@ class LocalizerConfig:
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
             raise ConfigError(f"pnp_min_points must be >= 6, got {self.pnp_min_points}")
+        if not 0 < self.two_view_max_direction_deg <= 180:
+            raise ConfigError(f"two_view_max_direction_deg must be in (0, 180], got {self.two_view_max_direction_deg}")
         if self.anchor_yaw_std_deg < 0 or not 0 <= self.anchor_yaw_max_tilt_deg <= 90:
             raise ConfigError(f"anchor_yaw_std_deg must be >= 0 (0: off) and anchor_yaw_max_tilt_deg in [0, 90], got "
                               f"{self.anchor_yaw_std_deg} and {self.anchor_yaw_max_tilt_deg}")
@@ -684,8 +690,8 @@ class DroneLocalizer:
     def _two_view_pose(self, T_ref: Pose, ref_px: np.ndarray, px: np.ndarray, T_now: Pose) -> Pose:
         """This keyframe's pose relative to the reference keyframe ``T_ref`` from the essential matrix (rotation and
         the baseline's direction), the baseline's length from the filter's ``T_now``; ``T_now`` itself when the
-        essential matrix is not trusted or disagrees with the IMU. ``ref_px`` (NaN where a track was not in the
-        reference view) and ``px``: (N, 2)."""
+        essential matrix is not trusted or disagrees with the IMU's rotation or the filter's direction. ``ref_px``
+        (NaN where a track was not in the reference view) and ``px``: (N, 2)."""
         vc = self.config.vo
         ok = np.isfinite(ref_px[:, 0])
         rel = relative_pose(ref_px[ok], px[ok], self.intrinsics, vc.ransac_threshold_px, vc.ransac_confidence,
@@ -697,8 +703,14 @@ class DroneLocalizer:
         if _rot_angle(R_new.T @ T_now.R) > self.config.pnp_max_rotation_jump_rad:
             logger.debug("two-view pose: essential-matrix rotation too far from the IMU's, IMU rotation kept")
             return T_now
-        length = float(np.linalg.norm(T_now.t - T_ref.t))
-        return Pose(R_new, T_ref.t + length * (T_ref.R @ rel.t_a_b_dir))
+        baseline = T_now.t - T_ref.t
+        length = float(np.linalg.norm(baseline))
+        direction = T_ref.R @ rel.t_a_b_dir
+        min_cos = np.cos(np.radians(self.config.two_view_max_direction_deg))
+        if length <= 0 or float(direction @ baseline) / length < min_cos:
+            logger.debug("two-view pose: the essential matrix's baseline direction disagrees with the filter's")
+            return T_now
+        return Pose(R_new, T_ref.t + length * direction)
 
     def _undistort(self, image: np.ndarray) -> np.ndarray:
         """The image as the ideal pinhole camera with the same K would see it (identity without distortion)."""
