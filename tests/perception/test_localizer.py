@@ -118,17 +118,16 @@ def test_the_first_map_takes_its_rotation_from_the_essential_matrix_not_the_imu(
     by per cents; the essential matrix's is right to hundredths."""
     import dataclasses
 
-    from conftest import DISTANCE_M
     from seqgen import TelemetryNoise, front_snake, make_sequence
 
     from swarmscan.perception.localizer import LocalizerConfig
 
-    scn, _, renderer = small_world
+    scn, _, renderer = small_world  # 4 m from the facade below: the scenario's D
     # the flow exact, the IMU's attitude noisy: only the rotation can put the first map off scale
     noise = dataclasses.replace(TelemetryNoise(), flow_scale_error=0.0, flow_noise_mps=0.01, attitude_noise_deg=0.6)
     worst_e, worst_imu = 0.0, 0.0
     for seed in (1, 2, 3):
-        seq = make_sequence(renderer, scn.camera, front_snake(1.0, 5.0, 1.5, 1, 1.5, DISTANCE_M), np.pi / 2, 0.0,
+        seq = make_sequence(renderer, scn.camera, front_snake(1.0, 5.0, 1.5, 1, 1.5, 4.0), np.pi / 2, 0.0,
                             speed_mps=1.0, fps=scn.frame_rate_hz, telemetry_hz=scn.sensors.telemetry_rate_hz,
                             noise=noise, seed=seed, keep_depth=True)
         r_e = _bootstrap_depth_ratio(seq, LocalizerConfig())
