@@ -64,9 +64,9 @@ class HeadingConfig:
     """Standard deviation given to the map-relative yaw of one PnP pose as an observation of the bias; large:
     the map's heading is what the drone believed, it only steadies the short term, degrees."""
     pnp_yaw_before_first_fix: bool = False
-    """Let the PnP yaw observe the bias before the first wall or line fix too. Off: until then the map's heading
-    is the placement's, and the observations only made the bias look known (the localizer's
-    ``_learn_yaw_bias``)."""
+    """Let the PnP yaw observe the bias before the first wall or line fix too (with both kinds of fix off it
+    always does). Off: until then the map's heading is the placement's, and the observations only made the bias
+    look known (the localizer's ``_learn_yaw_bias``)."""
     max_fix_deg: float = 12.0
     """A wall direction farther than this from the nearest axis is not taken as a wall of the box, degrees."""
     max_view_pitch_deg: float = 20.0

@@ -204,6 +204,13 @@ class PoseEstimate:
         return self.T_world_cam.yaw_pitch_roll()[0]
 
 
+def _level_camera_yaw(R_world_cam: np.ndarray) -> float | None:
+    """The camera's yaw, or None when its x axis is far from horizontal (rolled: no heading to read)."""
+    if np.hypot(R_world_cam[0, 0], R_world_cam[1, 0]) < 0.5:
+        return None
+    return camera_yaw_rad(R_world_cam)
+
+
 def _rot_angle(R: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
@@ -456,15 +463,16 @@ class DroneLocalizer:
         self._pnp_yaw = None
         if self._last_att is None or self.heading is None:
             return
-        if np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:  # the x axis far from horizontal: rolled, no yaw
+        self._pnp_yaw = _level_camera_yaw(R_pnp)
+        if self._pnp_yaw is None:
             return
-        self._pnp_yaw = camera_yaw_rad(R_pnp)
         hc = self.config.heading
-        if self.heading.n_wall_fixes + self.heading.n_line_fixes == 0 and hc.use_wall_fixes \
+        fixes_expected = hc.use_wall_fixes or hc.use_line_fixes
+        if self.heading.n_wall_fixes + self.heading.n_line_fixes == 0 and fixes_expected \
                 and not hc.pnp_yaw_before_first_fix:
             return
-        self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw),
-                            np.radians(self.config.heading.pnp_yaw_std_deg), source="pnp")
+        self.heading.update(wrap_angle(self._frame_yaw_imu - self._pnp_yaw), np.radians(hc.pnp_yaw_std_deg),
+                            source="pnp")
 
     def _anchor_yaw(self, R_pnp: np.ndarray) -> None:
         """The yaw of a pose on re-found older landmarks as an observation of the IMU bias (see
@@ -473,10 +481,10 @@ class DroneLocalizer:
         if c.anchor_yaw_std_deg <= 0 or self.heading is None or self._last_att is None:
             return
         looking_down = -R_pnp[2, 2] >= np.cos(np.radians(c.anchor_yaw_max_tilt_deg))  # as the line fixes test it
-        if not looking_down or np.hypot(R_pnp[0, 0], R_pnp[1, 0]) < 0.5:
+        yaw = _level_camera_yaw(R_pnp)
+        if not looking_down or yaw is None:
             return
-        self.heading.update(wrap_angle(self._frame_yaw_imu - camera_yaw_rad(R_pnp)), np.radians(c.anchor_yaw_std_deg),
-                            source="anchor")
+        self.heading.update(wrap_angle(self._frame_yaw_imu - yaw), np.radians(c.anchor_yaw_std_deg), source="anchor")
 
     def _wall_fix(self, wall_points_world: np.ndarray, pitch_rad: float, t_s: float) -> Pose | None:
         """Heading from the wall in view; the map built since the last fix turns with it.
