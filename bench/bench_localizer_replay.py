@@ -178,9 +178,21 @@ class _Truth:
         return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else float("nan")
 
 
+def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
+    """``loc`` (unpickled from a segment an older version recorded) with the attributes that version did not have
+    yet, at a new localizer's initial values, so that a change can be replayed on segments recorded before it."""
+    fresh = DroneLocalizer(loc.intrinsics, Pose(loc.R_world_cam, loc.kf.position), loc.config)
+    missing = [k for k in vars(fresh) if k not in vars(loc)]
+    for k in missing:
+        setattr(loc, k, getattr(fresh, k))
+    if missing:
+        print(f"  warning: segment recorded by an older version: {', '.join(missing)} set to their initial values")
+    return loc
+
+
 def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
     """One segment with one variant: the scores (see the module docstring)."""
-    loc = pickle.loads(segment["snapshot"])
+    loc = _upgraded(pickle.loads(segment["snapshot"]))
     loc = _reconfigured(loc, localizer_with_overrides(overrides, loc.config))
     t, err, yaw_err, ratio, p_est = [], [], [], [], []
     for frame, telemetry in segment["inputs"]:
