@@ -136,3 +136,38 @@ def test_the_first_map_takes_its_rotation_from_the_essential_matrix_not_the_imu(
         worst_e, worst_imu = max(worst_e, abs(r_e - 1)), max(worst_imu, abs(r_imu - 1))
     assert worst_e < 0.02
     assert worst_e < 0.5 * worst_imu
+
+
+def _bare_localizer(config=None):
+    """A localizer that has seen no frame, its filter at the start (for the bookkeeping of its pose fusion)."""
+    from swarmscan.geometry import CameraIntrinsics, Pose
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    K = CameraIntrinsics(width=640, height=480, fx=500.0, fy=500.0, cx=320.0, cy=240.0)
+    return DroneLocalizer(K, Pose.from_yaw_pitch(np.zeros(3), np.pi / 2, 0.0), config)
+
+
+def test_an_anchor_moves_the_pose_by_the_drift_the_younger_map_can_have_gathered():
+    """The filter's covariance is relative to the map it tracks (centimetres); relative to the older map an anchor
+    re-finds it is as uncertain as the drift since the last anchor: after 20 m a 0.3 m anchor moves the pose
+    nearly all the way, one right after it about half of the way, and a 1.5 m one is refused."""
+    loc = _bare_localizer()
+    p0 = loc.kf.position
+    loc.path_m = 20.0  # 2 % of it: 0.4 m of drift allowed
+    shift = loc._fuse_anchor(p0 + np.array([0.3, 0.0, 0.0]))
+    assert shift is not None and 0.26 < shift[0] < 0.3 and abs(shift[1]) < 1e-9
+    p1 = loc.kf.position
+    shift2 = loc._fuse_anchor(p1 + np.array([0.1, 0.0, 0.0]))  # no distance since: the 5 cm floor
+    assert shift2 is not None and 0.03 < shift2[0] < 0.07  # about half: the two anchors weigh alike
+    assert loc._fuse_anchor(loc.kf.position + np.array([1.5, 0.0, 0.0])) is None
+    assert loc.n_anchors == 2 and loc.n_anchors_refused == 1
+
+
+def test_the_snake_rows_anchor_on_each_other_without_losing_the_map(localized):
+    loc, _, _ = localized
+    """Each row re-finds the one before; the anchors move the pose and the younger map together, so PnP on the
+    tracked landmarks goes on agreeing with the filter (before, a refused anchor still moved the map, and PnP was
+    then refused frame after frame)."""
+    print(f"anchors {loc.n_anchors}, refused {loc.n_anchors_refused}, PnP positions refused {loc.kf.n_rejected}")
+    assert loc.n_anchors >= 10 and loc.n_anchors_refused <= 0.2 * loc.n_anchors
+    assert loc.kf.n_rejected <= 10

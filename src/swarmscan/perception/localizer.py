@@ -39,6 +39,8 @@ from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
 logger = logging.getLogger(__name__)
 
+_CHI2_3DOF_GATE = 14.16  # 99.7 % of a 3-dof chi-square: the anchor gate
+
 
 @dataclass(frozen=True)
 class LocalizerConfig:
@@ -109,8 +111,19 @@ class LocalizerConfig:
     """Only landmarks created at least this long ago count as the older map to re-find."""
     anchor_min_points: int = 12
     """Re-found older landmarks needed to pull the pose back onto the older map."""
-    anchor_position_std_m: float = 0.01
-    """Standard deviation of a pose from re-found older landmarks, metres."""
+    anchor_position_std_m: float = 0.1
+    """Standard deviation of a camera centre from re-found older landmarks, metres (on the rendered snake,
+    consecutive keyframes' anchors on 13-40 landmarks differ by up to ~0.1 m, most of it in depth; there 0.03,
+    0.05, 0.1 and 0.2 m gave MAE 0.053, 0.050, 0.042 and 0.051 m)."""
+    anchor_drift_per_metre: float = 0.02
+    """How far the younger map may have drifted from the older one per metre flown since the last anchor
+    (relative), added to the filter's covariance before an anchor is gated and fused. The filter's own covariance
+    knows only the younger map (a PnP position every frame at centimetres): gated against it alone, every anchor
+    that moved the pose more than ~5 cm was refused — while the younger map was still moved onto the older one,
+    and the PnP positions after it were then refused as well (the paper flight's d1, seed 7: none fused from
+    45 s on)."""
+    anchor_drift_floor_m: float = 0.05
+    """The drift allowance never falls below this, metres."""
     anchor_yaw_std_deg: float = 0.0
     """Standard deviation of the camera yaw of a pose from re-found older landmarks as an observation of the IMU
     bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
@@ -143,6 +156,9 @@ class LocalizerConfig:
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
             raise ConfigError(f"pnp_min_points must be >= 6, got {self.pnp_min_points}")
+        if self.anchor_drift_per_metre < 0 or self.anchor_drift_floor_m <= 0:
+            raise ConfigError(f"anchor_drift_per_metre ({self.anchor_drift_per_metre}) must be >= 0 and "
+                              f"anchor_drift_floor_m ({self.anchor_drift_floor_m}) > 0")
         if not 0 < self.two_view_max_direction_deg <= 180:
             raise ConfigError(f"two_view_max_direction_deg must be in (0, 180], got {self.two_view_max_direction_deg}")
         if self.anchor_yaw_std_deg < 0 or not 0 <= self.anchor_yaw_max_tilt_deg <= 90:
@@ -259,6 +275,16 @@ class DroneLocalizer:
         self.n_frames = 0
         self.path_m = 0.0
         """Estimated distance flown since the start, metres (drives the drift part of ``pos_std_m``)."""
+        self._path_at_anchor_m = 0.0  # path_m at the last accepted anchor (the anchor gate's drift allowance)
+        self._anchored = np.zeros(0, bool)
+        """Per landmark: re-found for an anchor (the older map), so never moved onto another map. Every other
+        landmark being tracked when an anchor is taken is the younger map, moved with the pose (by age alone —
+        younger than ``refind_min_age_s`` — most of a row's tracked landmarks stayed behind, and PnP on them pulled
+        the pose straight back off the older map)."""
+        self.n_anchors = 0
+        """Anchor poses fused (re-found older landmarks that moved the pose back towards the older map)."""
+        self.n_anchors_refused = 0
+        """Anchor poses refused by their gate (the re-found landmarks are then not used)."""
         self._p_prev: np.ndarray | None = None
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -560,17 +586,44 @@ class DroneLocalizer:
         self._fix_t_s = t_s
         return delta
 
-    def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float, jump: bool = False) -> np.ndarray:
-        """Fuse a PnP camera centre; returns it as it is in the map afterwards (the tracked map may be rescaled).
-
-        ``jump``: the pose comes from another part of the map (re-found older landmarks) — its step from the
-        previous PnP pose is a drift correction, not motion, and is left out of the scale windows."""
+    def _fuse_pnp(self, R_wc: np.ndarray, c_world: np.ndarray, std_m: float) -> np.ndarray:
+        """Fuse a PnP camera centre on the tracked landmarks; returns it as it is in the map afterwards (the
+        tracked map may be rescaled)."""
         self.R_world_cam = R_wc
-        if jump:
-            self._last_pnp_c = c_world.copy()
         if self.kf.update_position(c_world, np.eye(3) * std_m ** 2):
-            return self._learn_flow_scale_and_height(c_world, may_rescale=not jump)
+            return self._learn_flow_scale_and_height(c_world)
+        logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", self._t_s or 0.0,
+                     np.round(c_world - self.kf.position, 3), np.round(np.sqrt(np.diag(self.kf.position_cov)), 3))
         return c_world
+
+    def _fuse_anchor(self, c_world: np.ndarray) -> np.ndarray | None:
+        """Fuse a camera centre from re-found older landmarks (an anchor); returns how far it moved the filter's
+        position (the younger map is then moved by as much), or None if refused.
+
+        The filter's covariance knows the pose only relative to the younger map it tracks; relative to the older
+        map it is as uncertain as the younger map can have drifted since the last anchor
+        (``anchor_drift_per_metre``), so that drift is added to it first: after a long stretch away the anchor
+        moves the pose nearly all the way, while anchors taken at every keyframe of an overlapping row average
+        their own noise (several centimetres in depth on a few dozen re-found landmarks)."""
+        c = self.config
+        drift_m = max(c.anchor_drift_floor_m, c.anchor_drift_per_metre * (self.path_m - self._path_at_anchor_m))
+        y = c_world - self.kf.position
+        R = np.eye(3) * c.anchor_position_std_m ** 2
+        P_rel = self.kf.position_cov + np.eye(3) * drift_m ** 2
+        if float(y @ np.linalg.solve(P_rel + R, y)) > _CHI2_3DOF_GATE:
+            self.n_anchors_refused += 1
+            logger.debug("t=%.1f: anchor %.2f m from the filter refused (drift allowance %.2f m)",
+                         self._t_s or 0.0, float(np.linalg.norm(y)), drift_m)
+            return None
+        p_before = self.kf.position
+        self.kf.P[:3, :3] += np.eye(3) * drift_m ** 2
+        self.kf.update_position(c_world, R, gate=False)
+        shift = self.kf.position - p_before
+        if self._last_pnp_c is not None:  # the scale windows measure motion, not this correction
+            self._last_pnp_c = self._last_pnp_c + shift
+        self._path_at_anchor_m = self.path_m
+        self.n_anchors += 1
+        return shift
 
     def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool) -> None:
         """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
@@ -815,29 +868,37 @@ class DroneLocalizer:
             n_refound = len(found_ids)
             if n_refound >= c.anchor_min_points:
                 ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[found_ids], found_px, T.R, T.t)
+                shift = None
                 if ok:
+                    c_w = self._translation_given_rotation(self._fused_rotation(R_wc, R_pred, 0.0),
+                                                           self.landmarks.xyz[found_ids[inl]], found_px[inl], c_w)
+                    shift = self._fuse_anchor(c_w)
+                if shift is not None:
                     self._anchor_yaw(R_wc)
                     T_young = T_vis if T_vis is not None else T  # this keyframe's pose in the younger map
-                    R_wc = self._fused_rotation(R_wc, R_pred, 0.0)
-                    c_w = self._translation_given_rotation(R_wc, self.landmarks.xyz[found_ids[inl]], found_px[inl],
-                                                           c_w)
-                    c_w = self._fuse_pnp(R_wc, c_w, c.anchor_position_std_m, jump=True)
                     T = Pose(self.R_world_cam, self.kf.position)
-                    T_vis = Pose(R_wc, c_w)
                     found_ids, found_px = found_ids[inl], found_px[inl]
-                    # the younger map drifted by delta since it left the older one: move what is tracked of it
-                    # (and the previous keyframe, so the next triangulation's baseline stays consistent)
-                    delta = T_vis @ T_young.inverse()
+                    # the younger map drifted from the older one: move what is tracked of it by the filter's
+                    # correction (and the previous keyframe, so the next triangulation's baseline stays consistent)
+                    delta = Pose(np.eye(3), shift)
+                    T_vis = delta @ T_young
                     lm_idx = np.flatnonzero(tracks.landmark >= 0)
+                    if self._anchored.size < self.landmarks.n:
+                        self._anchored = np.concatenate([self._anchored,
+                                                         np.zeros(self.landmarks.n - self._anchored.size, bool)])
                     if lm_idx.size:
                         ids = tracks.landmark[lm_idx]
-                        young = self.landmarks.created_s[ids] > frame.t_s - c.refind_min_age_s
+                        young = ~self._anchored[ids]
                         self.landmarks.xyz[ids[young]] = delta.apply(self.landmarks.xyz[ids[young]])
                         uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
                         err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
                         tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
                     if self._kf_pose is not None:
                         self._kf_pose = delta @ self._kf_pose
+                    self._anchored[found_ids] = True
+                    logger.debug("t=%.1f: anchor on %d re-found landmarks moved the pose %s m and %d tracked "
+                                 "landmarks with it", frame.t_s, len(found_ids), np.round(delta.t, 3),
+                                 int(np.count_nonzero(young)) if lm_idx.size else 0)
                     status = "map"
                     n_inl = max(n_inl, int(np.count_nonzero(inl)))
                 else:
