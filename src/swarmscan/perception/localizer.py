@@ -958,6 +958,22 @@ class DroneLocalizer:
             visible_points_px=tracks.px[lm_sel].astype(float), track_px=track_px, track_inv_depth=track_inv,
             keyframe_gray=gray if step.is_keyframe else None, pos_std_m=self.position_std_m())
 
+    def health(self) -> dict:
+        """What the estimator has been through, for the run's metrics: how often the filter refused an observation
+        (a long run of refused PnP positions means it flew on the flow alone), the anchors taken and refused, the
+        heading fixes, the flow's learnt scale, the map's size."""
+        h = self.heading
+        return {
+            "filter_observations_refused": int(self.kf.n_rejected),
+            "anchors_fused": int(self.n_anchors),
+            "anchors_refused": int(self.n_anchors_refused),
+            "wall_fixes": int(h.n_wall_fixes) if h is not None else 0,
+            "line_fixes": int(h.n_line_fixes) if h is not None else 0,
+            "flow_scale": float(self.flow_scale),
+            "flow_scale_std": float(np.exp(np.sqrt(self.flow_filter.P[0, 0])) - 1.0),
+            "landmarks": int(self.landmarks.n),
+        }
+
     def position_std_m(self) -> float:
         """Absolute position uncertainty now (see ``PoseEstimate.pos_std_m``), metres."""
         c = self.config

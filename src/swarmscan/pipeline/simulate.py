@@ -145,6 +145,8 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
         events.close()
     online_map.save_ply(run.online_map)
     flight = _write_flight_outputs(run, mission, result, fleet)
+    merge_metrics(run.metrics, "localization",
+                  {d: loc.health() for d, loc in localizers.items() if callable(getattr(loc, "health", None))})
     return flight
 
 
