@@ -120,6 +120,30 @@ def test_baro_windows_are_handed_on_one_by_one_without_global_corrections():
     assert 0.01 < flt.map_scale_error < 0.05
 
 
+def test_a_pose_moved_onto_the_older_map_mid_climb_is_not_taken_for_climbing():
+    """An anchor moves the pose (and the map being tracked) by centimetres in the middle of a climb window; the
+    window's map heights before it are moved with it, so the slope measures the climb alone. Without that, a 0.15 m
+    correction in a 1.5 m window read as a 12 % scale error (seed 7's d0, replayed: its second row flown 3-4 % off)."""
+    from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
+
+    def first_window(shift_buffer: bool) -> float:
+        obs = BaroScaleObserver(ScaleConfig())
+        dz = 0.0
+        for k in range(250):
+            t = k / 25.0
+            if k == 40:  # mid-window: the anchor moves the pose down 0.15 m
+                dz = -0.15
+                if shift_buffer:
+                    obs.shift_buffer(dz)
+            obs.add(t, 0.5 * t + dz, 0.5 * t)
+            if obs.n_windows:
+                return obs.last_window[0]
+        raise AssertionError("no window")
+
+    assert abs(first_window(True) - 1.0) < 0.005
+    assert abs(first_window(False) - 1.0) > 0.05
+
+
 def test_global_corrections_still_rescale_about_the_start_when_asked():
     from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
 

@@ -124,6 +124,10 @@ class LocalizerConfig:
     45 s on)."""
     anchor_drift_floor_m: float = 0.05
     """The drift allowance never falls below this, metres."""
+    anchor_drift_max_m: float = 0.3
+    """Nor rises above this, metres: over the roof's gravel a wrong re-find can place the camera metres off, and
+    with the allowance grown over a long stretch without anchors such poses were taken (a closed-loop flight of
+    seed 42 without the cap: jumps of 0.9-1.6 m over the roof)."""
     anchor_yaw_std_deg: float = 0.0
     """Standard deviation of the camera yaw of a pose from re-found older landmarks as an observation of the IMU
     bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
@@ -156,9 +160,10 @@ class LocalizerConfig:
     def __post_init__(self) -> None:
         if self.pnp_min_points < 6:
             raise ConfigError(f"pnp_min_points must be >= 6, got {self.pnp_min_points}")
-        if self.anchor_drift_per_metre < 0 or self.anchor_drift_floor_m <= 0:
+        if self.anchor_drift_per_metre < 0 or not 0 < self.anchor_drift_floor_m <= self.anchor_drift_max_m:
             raise ConfigError(f"anchor_drift_per_metre ({self.anchor_drift_per_metre}) must be >= 0 and "
-                              f"anchor_drift_floor_m ({self.anchor_drift_floor_m}) > 0")
+                              f"0 < anchor_drift_floor_m ({self.anchor_drift_floor_m}) <= anchor_drift_max_m "
+                              f"({self.anchor_drift_max_m})")
         if not 0 < self.two_view_max_direction_deg <= 180:
             raise ConfigError(f"two_view_max_direction_deg must be in (0, 180], got {self.two_view_max_direction_deg}")
         if self.anchor_yaw_std_deg < 0 or not 0 <= self.anchor_yaw_max_tilt_deg <= 90:
@@ -606,7 +611,8 @@ class DroneLocalizer:
         moves the pose nearly all the way, while anchors taken at every keyframe of an overlapping row average
         their own noise (several centimetres in depth on a few dozen re-found landmarks)."""
         c = self.config
-        drift_m = max(c.anchor_drift_floor_m, c.anchor_drift_per_metre * (self.path_m - self._path_at_anchor_m))
+        drift_m = float(np.clip(c.anchor_drift_per_metre * (self.path_m - self._path_at_anchor_m),
+                                c.anchor_drift_floor_m, c.anchor_drift_max_m))
         y = c_world - self.kf.position
         R = np.eye(3) * c.anchor_position_std_m ** 2
         P_rel = self.kf.position_cov + np.eye(3) * drift_m ** 2
@@ -621,6 +627,7 @@ class DroneLocalizer:
         shift = self.kf.position - p_before
         if self._last_pnp_c is not None:  # the scale windows measure motion, not this correction
             self._last_pnp_c = self._last_pnp_c + shift
+        self.scale_observer.shift_buffer(float(shift[2]))
         self._path_at_anchor_m = self.path_m
         self.n_anchors += 1
         return shift

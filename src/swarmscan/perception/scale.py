@@ -104,6 +104,11 @@ class BaroScaleObserver:
         """Express buffered visual heights in the rescaled map (about height ``z0_m``)."""
         self._buf = deque((t, z0_m + factor * (z - z0_m), h) for t, z, h in self._buf)
 
+    def shift_buffer(self, dz_m: float) -> None:
+        """The pose was moved by ``dz_m`` vertically onto another part of the map (an anchor): buffered visual
+        heights follow it, so that the window measures the climb and not the correction."""
+        self._buf = deque((t, z + dz_m, h) for t, z, h in self._buf)
+
 
 @dataclass(frozen=True)
 class HeightScaleConfig:
