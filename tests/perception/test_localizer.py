@@ -168,6 +168,7 @@ def test_the_snake_rows_anchor_on_each_other_without_losing_the_map(localized):
     """Each row re-finds the one before; the anchors move the pose and the younger map together, so PnP on the
     tracked landmarks goes on agreeing with the filter (before, a refused anchor still moved the map, and PnP was
     then refused frame after frame)."""
-    print(f"anchors {loc.n_anchors}, refused {loc.n_anchors_refused}, PnP positions refused {loc.kf.n_rejected}")
+    print(f"anchors {loc.n_anchors}, refused {loc.n_anchors_refused}; observations the filter refused "
+          f"{loc.kf.n_rejected}")
     assert loc.n_anchors >= 10 and loc.n_anchors_refused <= 0.2 * loc.n_anchors
     assert loc.kf.n_rejected <= 10

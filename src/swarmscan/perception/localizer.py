@@ -127,7 +127,7 @@ class LocalizerConfig:
     anchor_drift_max_m: float = 0.3
     """Nor rises above this, metres: over the roof's gravel a wrong re-find can place the camera metres off, and
     with the allowance grown over a long stretch without anchors such poses were taken (a closed-loop flight of
-    seed 42 without the cap: jumps of 0.9-1.6 m over the roof)."""
+    seed 42 without the cap: jumps of 1.4-1.6 m over the roof)."""
     anchor_yaw_std_deg: float = 0.0
     """Standard deviation of the camera yaw of a pose from re-found older landmarks as an observation of the IMU
     bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
