@@ -185,6 +185,11 @@ def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
     missing = [k for k in vars(fresh) if k not in vars(loc)]
     for k in missing:
         setattr(loc, k, getattr(fresh, k))
+    store, cap = loc.landmarks, loc.landmarks.xyz.shape[0]
+    for k, a in vars(fresh.landmarks).items():  # arrays the store lacked: zeros (no such landmark qualifies)
+        if k not in vars(store):
+            setattr(store, k, np.zeros((cap,) + a.shape[1:], a.dtype))
+            missing.append(f"landmarks.{k}")
     if missing:
         print(f"  warning: segment recorded by an older version: {', '.join(missing)} set to their initial values")
     return loc

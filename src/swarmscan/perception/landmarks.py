@@ -80,6 +80,10 @@ class LandmarkStore:
         self.patch = np.zeros((cap, s, s), np.uint8)
         self.view_dir = np.zeros((cap, 3))
         """Unit direction from the creating camera to the point, world frame."""
+        self.ray_origin = np.zeros((cap, 3))
+        """The creating camera's centre, world frame (with ``view_dir``: the ray it was seen along)."""
+        self.parallax_rad = np.zeros(cap)
+        """Parallax of the views the position was last triangulated from, radians."""
         self.created_s = np.zeros(cap)
         self.n = 0
 
@@ -91,23 +95,66 @@ class LandmarkStore:
         if need <= cap:
             return
         new = max(need, 2 * cap)
-        for name in ("xyz", "rgb", "patch", "view_dir", "created_s"):
+        for name in ("xyz", "rgb", "patch", "view_dir", "ray_origin", "parallax_rad",
+                     "created_s"):
             a = getattr(self, name)
             b = np.zeros((new,) + a.shape[1:], a.dtype)
             b[:cap] = a
             setattr(self, name, b)
 
-    def add(self, xyz: np.ndarray, rgb: np.ndarray, patches: np.ndarray, cam_center: np.ndarray,
-            t_s: float) -> np.ndarray:
-        """Append landmarks; returns their ids (M,)."""
+    def add(self, xyz: np.ndarray, rgb: np.ndarray, patches: np.ndarray, T_world_cam: Pose,
+            t_s: float, parallax_rad: np.ndarray | None = None) -> np.ndarray:
+        """Append landmarks (M, 3) seen from ``T_world_cam``; returns their ids (M,)."""
         m = len(xyz)
         self._grow(self.n + m)
         ids = np.arange(self.n, self.n + m)
         self.xyz[ids] = xyz
         self.rgb[ids] = rgb
         self.patch[ids] = patches
-        d = xyz - cam_center
+        d = xyz - T_world_cam.t
         self.view_dir[ids] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        self.ray_origin[ids] = T_world_cam.t
+        self.parallax_rad[ids] = 0.0 if parallax_rad is None else parallax_rad
         self.created_s[ids] = t_s
         self.n += m
         return ids
+
+
+def retriangulate(store: LandmarkStore, ids: np.ndarray, T_world_cam: Pose, px: np.ndarray,
+                  intrinsics: CameraIntrinsics, min_gain: float, max_error_px: float) -> int:
+    """Re-triangulate landmarks ``ids`` (M,) from the ray they were created along and their pixel ``px`` (M, 2)
+    seen now from ``T_world_cam``, where the parallax is at least ``min_gain`` times what it was; returns how many
+    moved.
+
+    Why: a landmark is triangulated from two keyframes ~0.6 m apart (a few degrees of parallax), so a centimetre's
+    error of their relative pose puts all of that pair's landmarks a few per cent off in depth the same way — the
+    map's scale changes within metres, and an anchor on such a piece of the older map is off by as much. Tracked
+    on for metres, the same point is seen under several times the parallax."""
+    if len(ids) == 0:
+        return 0
+    o1, d1 = store.ray_origin[ids], store.view_dir[ids]
+    K = intrinsics
+    rays = np.stack([(px[:, 0] - K.cx) / K.fx, (px[:, 1] - K.cy) / K.fy, np.ones(len(px))], axis=1)
+    d2 = rays @ T_world_cam.R.T
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    o2 = T_world_cam.t
+    cos = np.sum(d1 * d2, axis=1)
+    parallax = np.arccos(np.clip(cos, -1.0, 1.0))
+    cand = parallax >= min_gain * np.maximum(store.parallax_rad[ids], 1e-6)
+    # closest points of the two rays o1 + s d1, o2 + u d2
+    w = o1 - o2
+    b, d, e = cos, np.sum(d1 * w, axis=1), np.sum(d2 * w, axis=1)
+    den = np.maximum(1.0 - b * b, 1e-12)
+    s_ = (b * e - d) / den
+    u_ = (e - b * d) / den
+    X = 0.5 * ((o1 + s_[:, None] * d1) + (o2 + u_[:, None] * d2))
+    uv, z = K.project(T_world_cam.inverse().apply(X))
+    err_now = np.linalg.norm(uv - px, axis=1)
+    r1 = X - o1
+    err_then = K.fx * np.arccos(np.clip(np.sum(r1 * d1, axis=1) / np.maximum(np.linalg.norm(r1, axis=1), 1e-9),
+                                        -1.0, 1.0))
+    ok = cand & (s_ > 0.3) & (z > 0.3) & (err_now <= max_error_px) & (err_then <= max_error_px)
+    sel = ids[ok]
+    store.xyz[sel] = X[ok]
+    store.parallax_rad[sel] = parallax[ok]
+    return int(ok.sum())

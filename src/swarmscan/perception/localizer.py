@@ -33,7 +33,7 @@ from swarmscan.perception.features import to_gray
 from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
-from swarmscan.perception.landmarks import LandmarkStore, extract_patches, triangulate
+from swarmscan.perception.landmarks import LandmarkStore, extract_patches, retriangulate, triangulate
 from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
@@ -107,6 +107,13 @@ class LocalizerConfig:
     refind_max_view_change_rad: float = np.radians(25.0)
     """Only landmarks seen now from within this angle of where they were first seen are searched (the patch
     must still look alike; the next snake row sees the previous one's points from the other side)."""
+    retriangulate: bool = True
+    """At each keyframe placed by PnP, landmarks of the younger map still tracked are triangulated again from the
+    ray they were created along and the pixel now, once the parallax has grown ``retriangulate_min_gain``-fold
+    (``landmarks.retriangulate``: a pair of keyframes ~0.6 m apart puts its landmarks a few per cent off in depth
+    together)."""
+    retriangulate_min_gain: float = 1.5
+    """See ``retriangulate``: the parallax must have grown by this factor since the landmark was last placed."""
     refind_min_age_s: float = 4.0
     """Only landmarks created at least this long ago count as the older map to re-find."""
     anchor_min_points: int = 12
@@ -287,6 +294,8 @@ class DroneLocalizer:
         younger than ``refind_min_age_s`` — most of a row's tracked landmarks stayed behind, and PnP on them pulled
         the pose straight back off the older map)."""
         self.n_anchors = 0
+        self.n_retriangulated = 0
+        """Landmark positions refined from a longer baseline (``LocalizerConfig.retriangulate``)."""
         """Anchor poses fused (re-found older landmarks that moved the pose back towards the older map)."""
         self.n_anchors_refused = 0
         """Anchor poses refused by their gate (the re-found landmarks are then not used)."""
@@ -574,6 +583,7 @@ class DroneLocalizer:
         if young.size:
             self.landmarks.xyz[young] = delta.apply(self.landmarks.xyz[young])
             self.landmarks.view_dir[young] = self.landmarks.view_dir[young] @ R_turn.T
+            self.landmarks.ray_origin[young] = delta.apply(self.landmarks.ray_origin[young])
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
         self.kf.x[3:] = R_turn @ self.kf.x[3:]
         self.R_world_cam = R_turn @ self.R_world_cam
@@ -639,6 +649,7 @@ class DroneLocalizer:
         lm = self.landmarks
         n = lm.n
         lm.xyz[:n][landmarks] = pivot + b * (lm.xyz[:n][landmarks] - pivot)
+        lm.ray_origin[:n][landmarks] = pivot + b * (lm.ray_origin[:n][landmarks] - pivot)
         self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
         if velocity:
             self.kf.x[3:] *= b
@@ -897,6 +908,7 @@ class DroneLocalizer:
                         ids = tracks.landmark[lm_idx]
                         young = ~self._anchored[ids]
                         self.landmarks.xyz[ids[young]] = delta.apply(self.landmarks.xyz[ids[young]])
+                        self.landmarks.ray_origin[ids[young]] = delta.apply(self.landmarks.ray_origin[ids[young]])
                         uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
                         err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
                         tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
@@ -912,8 +924,18 @@ class DroneLocalizer:
                     found_ids = found_ids[:0]
             else:
                 found_ids = found_ids[:0]
-            # 3. triangulate tracks seen at the previous keyframe
+            # 3. triangulate tracks seen at the previous keyframe (and refine the younger landmarks still tracked)
             T_tri = T_vis if T_vis is not None else T
+            if c.retriangulate and T_vis is not None:
+                lm_idx = np.flatnonzero(tracks.landmark >= 0)
+                ids = tracks.landmark[lm_idx]
+                if self._anchored.size < self.landmarks.n:
+                    self._anchored = np.concatenate([self._anchored,
+                                                     np.zeros(self.landmarks.n - self._anchored.size, bool)])
+                young = ~self._anchored[ids]
+                self.n_retriangulated += retriangulate(self.landmarks, ids[young], T_vis,
+                                                       tracks.px[lm_idx[young]].astype(float), self.intrinsics,
+                                                       c.retriangulate_min_gain, c.max_triangulation_error_px)
             ref_pose, ref_px = self._kf_pose, step.prev_kf_px
             if self.landmarks.n == 0:  # bootstrap: wait for a long baseline from the first frame (scale!)
                 if self._boot is None:
@@ -944,7 +966,7 @@ class DroneLocalizer:
                         px_i = np.round(tracks.px[gi]).astype(int)
                         rgb = image_rgb[px_i[:, 1], px_i[:, 0]] if image_rgb.ndim == 3 else \
                             np.repeat(gray[px_i[:, 1], px_i[:, 0], None], 3, axis=1)
-                        ids = self.landmarks.add(Xg, rgb, patches, T_tri.t, frame.t_s)
+                        ids = self.landmarks.add(Xg, rgb, patches, T_tri, frame.t_s, par[good][pok])
                         tracks.landmark[gi] = ids
                         new_xyz, new_rgb = Xg, np.asarray(rgb, np.uint8)
             # re-found landmarks become tracks (KLT follows them from now on)
@@ -979,6 +1001,7 @@ class DroneLocalizer:
             "flow_scale": float(self.flow_scale),
             "flow_scale_std": float(np.exp(np.sqrt(self.flow_filter.P[0, 0])) - 1.0),
             "landmarks": int(self.landmarks.n),
+            "landmarks_retriangulated": int(self.n_retriangulated),
         }
 
     def position_std_m(self) -> float:
