@@ -111,9 +111,12 @@ class LocalizerConfig:
     """At each keyframe placed by PnP, landmarks of the younger map still tracked are triangulated again from the
     ray they were created along and the pixel now, once the parallax has grown ``retriangulate_min_gain``-fold
     (``landmarks.retriangulate``: a pair of keyframes ~0.6 m apart puts its landmarks a few per cent off in depth
-    together)."""
+    together). Replayed on the paper scenario's front facade (seeds 42 and 7, three drones, 0-195 s): MAE 0.482 ->
+    0.402 m, five of six stretches better; on the rendered test snake (rows 1.5 m apart, which re-find each other
+    anyway) 0.055 -> 0.063 m."""
     retriangulate_min_gain: float = 1.5
-    """See ``retriangulate``: the parallax must have grown by this factor since the landmark was last placed."""
+    """See ``retriangulate``: the parallax must have grown by this factor since the landmark was last placed (3 was
+    replayed too: not better)."""
     refind_min_age_s: float = 4.0
     """Only landmarks created at least this long ago count as the older map to re-find."""
     anchor_min_points: int = 12
