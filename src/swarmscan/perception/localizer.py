@@ -297,9 +297,9 @@ class DroneLocalizer:
         younger than ``refind_min_age_s`` — most of a row's tracked landmarks stayed behind, and PnP on them pulled
         the pose straight back off the older map)."""
         self.n_anchors = 0
+        """Anchor poses fused (re-found older landmarks that moved the pose back towards the older map)."""
         self.n_retriangulated = 0
         """Landmark positions refined from a longer baseline (``LocalizerConfig.retriangulate``)."""
-        """Anchor poses fused (re-found older landmarks that moved the pose back towards the older map)."""
         self.n_anchors_refused = 0
         """Anchor poses refused by their gate (the re-found landmarks are then not used)."""
         self._p_prev: np.ndarray | None = None
@@ -707,6 +707,12 @@ class DroneLocalizer:
                      int(np.count_nonzero(sel)), self.flow_filter.flow_scale)
 
     # ----------------------------------------------------------------- re-finding the older map
+    def _anchored_mask(self) -> np.ndarray:
+        """``_anchored`` grown to every landmark (n,), the ones added since it last grew not anchored."""
+        if self._anchored.size < self.landmarks.n:
+            self._anchored = np.concatenate([self._anchored, np.zeros(self.landmarks.n - self._anchored.size, bool)])
+        return self._anchored
+
     def _refind(self, gray: np.ndarray, T_world_cam: Pose, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Search older landmarks not currently tracked; returns their ids (M,) and found pixels (M, 2)."""
         c = self.config
@@ -904,12 +910,9 @@ class DroneLocalizer:
                     delta = Pose(np.eye(3), shift)
                     T_vis = delta @ T_young
                     lm_idx = np.flatnonzero(tracks.landmark >= 0)
-                    if self._anchored.size < self.landmarks.n:
-                        self._anchored = np.concatenate([self._anchored,
-                                                         np.zeros(self.landmarks.n - self._anchored.size, bool)])
                     if lm_idx.size:
                         ids = tracks.landmark[lm_idx]
-                        young = ~self._anchored[ids]
+                        young = ~self._anchored_mask()[ids]
                         self.landmarks.xyz[ids[young]] = delta.apply(self.landmarks.xyz[ids[young]])
                         self.landmarks.ray_origin[ids[young]] = delta.apply(self.landmarks.ray_origin[ids[young]])
                         uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
@@ -917,7 +920,7 @@ class DroneLocalizer:
                         tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
                     if self._kf_pose is not None:
                         self._kf_pose = delta @ self._kf_pose
-                    self._anchored[found_ids] = True
+                    self._anchored_mask()[found_ids] = True
                     logger.debug("t=%.1f: anchor on %d re-found landmarks moved the pose %s m and %d tracked "
                                  "landmarks with it", frame.t_s, len(found_ids), np.round(delta.t, 3),
                                  int(np.count_nonzero(young)) if lm_idx.size else 0)
@@ -932,10 +935,7 @@ class DroneLocalizer:
             if c.retriangulate and T_vis is not None:
                 lm_idx = np.flatnonzero(tracks.landmark >= 0)
                 ids = tracks.landmark[lm_idx]
-                if self._anchored.size < self.landmarks.n:
-                    self._anchored = np.concatenate([self._anchored,
-                                                     np.zeros(self.landmarks.n - self._anchored.size, bool)])
-                young = ~self._anchored[ids]
+                young = ~self._anchored_mask()[ids]
                 self.n_retriangulated += retriangulate(self.landmarks, ids[young], T_vis,
                                                        tracks.px[lm_idx[young]].astype(float), self.intrinsics,
                                                        c.retriangulate_min_gain, c.max_triangulation_error_px)
