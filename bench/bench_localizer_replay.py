@@ -16,7 +16,8 @@ MAE and maximum of the position error, the drift (the mean error over the last 3
 the heading error over the last 3 s (camera yaw, estimate minus truth),
 and the depth of the landmarks it triangulates against the true surface (median of estimated over true depth,
 the true depth ray-cast through the landmark's pixel from the true camera: below 1, the map is too small). The
-empty variant (``""``) is the recorded flight itself, to the digit: a check that the replay is faithful.
+empty variant (``""``, printed "(defaults)") is the recorded flight itself, to the digit, as long as the code has not
+changed since recording: a check that the replay is faithful (a warning says when it is not).
 
 Open loop: the drone moves as it did in the recorded flight whatever the variant estimates, so a variant's
 effect on where the drone flies (and on what it sees next) is not measured; closed-loop flights stay the final
@@ -249,17 +250,17 @@ def replay(args) -> None:
             t_wall = time.perf_counter()
             s = replay_segment(segment, truth, v)
             scores[(i, path.stem)] = s
-            print(f"{path.stem:10s} {' '.join(v) or '(as recorded)':44s} {s['mae_m']:6.3f} {s['max_m']:6.3f} "
+            print(f"{path.stem:10s} {' '.join(v) or '(defaults)':44s} {s['mae_m']:6.3f} {s['max_m']:6.3f} "
                   f"{s['drift_m']:7.3f} {s['yaw_end_deg']:+11.2f} {s['depth_ratio_median']:12.3f} "
                   f"({s['depth_ratio_spread']:.3f})"
                   f"   {time.perf_counter() - t_wall:.0f} s", flush=True)
             if not v and s["from_flown_m"] > 1e-5:
-                print(f"  warning: replayed as recorded, {path.stem} is up to {s['from_flown_m']:.2g} m from the "
-                      "recorded flight's estimate: the replay is not faithful (code changed since recording?)")
+                print(f"  warning: replayed with the defaults, {path.stem} is up to {s['from_flown_m']:.2g} m from the "
+                      "recorded flight's estimate: the code's defaults or behaviour changed since recording")
     print(f"mean over {len(paths)} segments:")
     for i, v in enumerate(variants):
         s = [scores[(i, p.stem)] for p in paths]
-        print(f"  {' '.join(v) or '(as recorded)':52s} MAE {np.mean([x['mae_m'] for x in s]):.3f}  "
+        print(f"  {' '.join(v) or '(defaults)':52s} MAE {np.mean([x['mae_m'] for x in s]):.3f}  "
               f"max {np.mean([x['max_m'] for x in s]):.3f}  drift {np.mean([x['drift_m'] for x in s]):.3f}  "
               f"|yaw end| {np.mean([abs(x['yaw_end_deg']) for x in s]):.2f} deg")
 
@@ -277,7 +278,8 @@ def main() -> None:
     rep = sub.add_parser("replay", help="re-run the recorded segments with configuration variants")
     rep.add_argument("folder")
     rep.add_argument("--variant", action="append", metavar='"[SECTION.]FIELD=VALUE ..."',
-                     help='one variant (space-separated assignments; "" = as recorded); repeatable')
+                     help='one variant (space-separated assignments; "" = the defaults, i.e. as recorded if the code '
+                          'is unchanged); repeatable')
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
     try:
