@@ -172,3 +172,16 @@ def test_the_snake_rows_anchor_on_each_other_without_losing_the_map(localized):
           f"{loc.kf.n_rejected}")
     assert loc.n_anchors >= 10 and loc.n_anchors_refused <= 0.2 * loc.n_anchors
     assert loc.kf.n_rejected <= 10
+
+
+def test_an_anchor_farther_than_the_drift_allowance_is_refused_even_inside_the_gate():
+    """After 20 m the allowance is at its 0.3 m cap: 0.7 m is within the chi-square gate (2.3 sigma) but more than
+    the allowance plus three anchor stds (0.6 m) — a wrong re-find or a wrong older map, as at seed 7's roof edge;
+    0.55 m is still taken."""
+    loc = _bare_localizer()
+    loc.path_m = 20.0
+    p0 = loc.kf.position
+    assert loc._fuse_anchor(p0 + np.array([0.0, 0.7, 0.0])) is None
+    assert loc.n_anchors_refused == 1 and np.allclose(loc.kf.position, p0)
+    shift = loc._fuse_anchor(p0 + np.array([0.0, 0.55, 0.0]))
+    assert shift is not None and shift[1] > 0.45

@@ -138,6 +138,11 @@ class LocalizerConfig:
     """Nor rises above this, metres: over the roof's gravel a wrong re-find can place the camera metres off, and
     with the allowance grown over a long stretch without anchors such poses were taken (a closed-loop flight of
     seed 42 without the cap: jumps of 1.4-1.6 m over the roof)."""
+    anchor_max_excess_stds: float = 3.0
+    """An anchor farther from the filter than the drift allowance plus this many of its own standard deviations is
+    refused whatever the gate says (the allowance is a bound on the drift, not a spread: farther is a wrong re-find
+    or a wrong older map). On seed 7's flight d0 took two anchors of 0.8 and 1.0 m at the roof's edge, each within
+    the gate (2.6 sigma of the 0.3 m allowance), where the filter was right to 0.15 m."""
     anchor_yaw_std_deg: float = 0.0
     """Standard deviation of the camera yaw of a pose from re-found older landmarks as an observation of the IMU
     bias, degrees (0: not used). The older map's heading is the one the drone had when it built it, so over the
@@ -629,7 +634,8 @@ class DroneLocalizer:
         y = c_world - self.kf.position
         R = np.eye(3) * c.anchor_position_std_m ** 2
         P_rel = self.kf.position_cov + np.eye(3) * drift_m ** 2
-        if float(y @ np.linalg.solve(P_rel + R, y)) > _CHI2_3DOF_GATE:
+        too_far = float(np.linalg.norm(y)) > drift_m + c.anchor_max_excess_stds * c.anchor_position_std_m
+        if too_far or float(y @ np.linalg.solve(P_rel + R, y)) > _CHI2_3DOF_GATE:
             self.n_anchors_refused += 1
             logger.debug("t=%.1f: anchor %.2f m from the filter refused (drift allowance %.2f m)",
                          self._t_s or 0.0, float(np.linalg.norm(y)), drift_m)
