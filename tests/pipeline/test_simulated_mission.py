@@ -72,6 +72,7 @@ def test_run_folder_holds_images_poses_truth_and_map(tiny_run):
     for d in flight["drones"]:  # the estimator's own account of its flight
         health = metrics["localization"][d]
         assert health["landmarks"] > 100 and health["wall_fixes"] > 0 and 0.8 < health["flow_scale"] < 1.2
+        assert 0 < health["landmarks_retriangulated"]
     assert (out / "trajectories.png").stat().st_size > 10_000
     assert (out / "plan.png").exists() and run.mission.exists() and run.true_mesh.exists()
 
