@@ -30,9 +30,9 @@ def test_a_landmark_tracked_on_is_placed_again_from_the_longer_baseline():
 
     store2 = LandmarkStore()
     ids2 = store2.add(off, np.zeros((3, 3), np.uint8), np.zeros((3, 15, 15), np.uint8), T0, 0.0, parallax0)
-    T_near = _facing_wall(0.6)  # ~5 deg more: not 1.5 times what it was
+    T_near = _facing_wall(0.6)  # 0.6 m along: ~5 deg from the creation ray, not 1.5 times the 5 deg it had
     px2, _ = K.project(T_near.inverse().apply(truth))
-    assert retriangulate(store2, ids2, T_near, px2, K, min_gain=3.0, max_error_px=1.5) == 0
+    assert retriangulate(store2, ids2, T_near, px2, K, min_gain=1.5, max_error_px=1.5) == 0
     assert np.array_equal(store2.xyz[ids2], off)
 
 
