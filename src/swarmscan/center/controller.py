@@ -44,6 +44,10 @@ class FollowerConfig:
     """Fraction of the measured wall-distance error applied to the target per update (low-pass)."""
     max_distance_correction_m: float = 2.0
     """Largest shift of the facade target along the viewing direction, metres."""
+    max_distance_correction_fraction: float = 0.4
+    """... and never more than this fraction of the wanted distance D: a correction of most of D is a wrong
+    reading, not a wall that far off (the tiny end-to-end flight, D = 3 m, was once pulled to 0.77 m from a side
+    wall by 2 m of correction; the paper's D = 5 m keeps the 2 m its rough bounds' margin needs)."""
     distance_max_yaw_error_rad: float = np.radians(10.0)
     """Wall-distance readings count only while the camera heads within this of the waypoint's planned yaw: a
     camera still turning towards the wall (after a corner view) reads a slanted, longer distance
@@ -147,8 +151,8 @@ class WaypointFollower:
         here = float((np.asarray(p_world_est, float)[:2] - self.positions[self.index, :2]) @ f)
         wanted = here + (measured_m - wanted_m)
         new = self.distance_offset_m + self.cfg.distance_gain * (wanted - self.distance_offset_m)
-        self._offset_m[self.segment] = float(np.clip(new, -self.cfg.max_distance_correction_m,
-                                                     self.cfg.max_distance_correction_m))
+        cap = min(self.cfg.max_distance_correction_m, self.cfg.max_distance_correction_fraction * wanted_m)
+        self._offset_m[self.segment] = float(np.clip(new, -cap, cap))
 
     def _reached(self, p: np.ndarray) -> bool:
         delta = p - self.target()
