@@ -134,8 +134,7 @@ def retriangulate(store: LandmarkStore, ids: np.ndarray, T_world_cam: Pose, px: 
         return 0
     o1, d1 = store.ray_origin[ids], store.view_dir[ids]
     K = intrinsics
-    rays = np.stack([(px[:, 0] - K.cx) / K.fx, (px[:, 1] - K.cy) / K.fy, np.ones(len(px))], axis=1)
-    d2 = rays @ T_world_cam.R.T
+    d2 = K.unproject(px) @ T_world_cam.R.T
     d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
     o2 = T_world_cam.t
     cos = np.sum(d1 * d2, axis=1)
