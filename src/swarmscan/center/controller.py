@@ -53,6 +53,10 @@ class FollowerConfig:
     camera still turning towards the wall (after a corner view) reads a slanted, longer distance
     and would pull the drone in, rad."""
 
+    def distance_correction_cap_m(self, distance_m: float) -> float:
+        """The largest distance-keeping shift at the wanted distance ``distance_m``, metres."""
+        return min(self.max_distance_correction_m, self.max_distance_correction_fraction * distance_m)
+
 
 @dataclass
 class Command:
@@ -151,7 +155,7 @@ class WaypointFollower:
         here = float((np.asarray(p_world_est, float)[:2] - self.positions[self.index, :2]) @ f)
         wanted = here + (measured_m - wanted_m)
         new = self.distance_offset_m + self.cfg.distance_gain * (wanted - self.distance_offset_m)
-        cap = min(self.cfg.max_distance_correction_m, self.cfg.max_distance_correction_fraction * wanted_m)
+        cap = self.cfg.distance_correction_cap_m(wanted_m)
         self._offset_m[self.segment] = float(np.clip(new, -cap, cap))
 
     def _reached(self, p: np.ndarray) -> bool:
