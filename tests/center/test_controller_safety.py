@@ -56,15 +56,17 @@ def test_distance_keeping_moves_target_towards_a_far_wall():
     np.testing.assert_allclose(f.target(), P[0] + [0.0, 1.0, 0.0], atol=1e-9)
 
 
-def test_distance_keeping_never_moves_the_target_by_most_of_the_distance():
-    """At D = 3 m a reading 2.5 m too far (the view past the building's edge) moves the target in by 1.2 m (0.4 D),
-    not the 2 m absolute cap; at D = 5 m the 2 m cap holds."""
+def test_distance_keeping_never_moves_the_target_in_by_most_of_the_distance():
+    """At D = 3 m a reading 2.5 m too far moves the target in by 1.2 m (0.4 D), not the 2 m absolute cap; at
+    D = 5 m the 2 m cap holds; backing off from a wall 2 m closer than planned is not limited by the fraction."""
     P, yaw, pitch, segs, cap = _row_path()
     f = WaypointFollower(P, yaw, pitch, segs, cap, FollowerConfig(distance_gain=1.0))
     f.observe_wall_distance(5.5, wanted_m=3.0, p_world_est=P[0])
     assert f.distance_offset_m == pytest.approx(1.2)
     f.observe_wall_distance(8.0, wanted_m=5.0, p_world_est=P[0])
     assert f.distance_offset_m == pytest.approx(2.0)
+    f.observe_wall_distance(1.0, wanted_m=3.0, p_world_est=P[0])
+    assert f.distance_offset_m == pytest.approx(-2.0)
 
 
 def test_the_front_correction_does_not_carry_over_to_the_back():

@@ -45,16 +45,18 @@ class FollowerConfig:
     max_distance_correction_m: float = 2.0
     """Largest shift of the facade target along the viewing direction, metres."""
     max_distance_correction_fraction: float = 0.4
-    """... and never more than this fraction of the wanted distance D: a correction of most of D is a wrong
-    reading, not a wall that far off (the tiny end-to-end flight, D = 3 m, was once pulled to 0.77 m from a side
-    wall by 2 m of correction; the paper's D = 5 m keeps the 2 m its rough bounds' margin needs)."""
+    """... and towards the wall never more than this fraction of the wanted distance D (backing off keeps the
+    whole ``max_distance_correction_m``): a wrong reading must not pull the drone most of D in (the tiny end-to-end
+    flight, D = 3 m, was once pulled to 0.77 m from a side wall by 2 m of correction). The price: where the rough
+    bounds are off by more than 0.4 D, the drone scans from farther than D. The paper's D = 5 m keeps the 2 m its
+    rough bounds' margin needs."""
     distance_max_yaw_error_rad: float = np.radians(10.0)
     """Wall-distance readings count only while the camera heads within this of the waypoint's planned yaw: a
     camera still turning towards the wall (after a corner view) reads a slanted, longer distance
     and would pull the drone in, rad."""
 
     def distance_correction_cap_m(self, distance_m: float) -> float:
-        """The largest distance-keeping shift at the wanted distance ``distance_m``, metres."""
+        """The largest distance-keeping shift towards the wall at the wanted distance ``distance_m``, metres."""
         return min(self.max_distance_correction_m, self.max_distance_correction_fraction * distance_m)
 
 
@@ -155,8 +157,8 @@ class WaypointFollower:
         here = float((np.asarray(p_world_est, float)[:2] - self.positions[self.index, :2]) @ f)
         wanted = here + (measured_m - wanted_m)
         new = self.distance_offset_m + self.cfg.distance_gain * (wanted - self.distance_offset_m)
-        cap = self.cfg.distance_correction_cap_m(wanted_m)
-        self._offset_m[self.segment] = float(np.clip(new, -cap, cap))
+        self._offset_m[self.segment] = float(np.clip(new, -self.cfg.max_distance_correction_m,
+                                                     self.cfg.distance_correction_cap_m(wanted_m)))
 
     def _reached(self, p: np.ndarray) -> bool:
         delta = p - self.target()

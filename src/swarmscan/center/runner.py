@@ -384,7 +384,7 @@ class MissionRunner:
         self.wall_normal_tol_rad = np.radians(35.0)
         """A wall-distance reading counts for a facade only if the fitted surface faces the camera's side this
         closely (the plan's facades are axis-aligned; an uneven wall's fitted plane stays within it)."""
-        reach_m = self.distance_m + self.config.follower.distance_correction_cap_m(self.distance_m) + 1.0
+        reach_m = self.distance_m + self.config.follower.max_distance_correction_m + 1.0
         self.wall_config = WallDistanceConfig(max_depth_m=reach_m)
         """Only points the drone could be asked to approach count as the wall: past the top of the wall or a
         corner the view holds only background, which must not read as a far wall."""
