@@ -47,3 +47,22 @@ def test_a_pixel_that_does_not_fit_the_creation_ray_moves_nothing():
     px, _ = K.project(T1.inverse().apply(truth))
     assert retriangulate(store, ids, T1, px + np.array([[0.0, 12.0]]), K, 1.5, 1.5) == 0
     assert np.array_equal(store.xyz[ids], truth)
+
+
+def test_a_moved_landmark_is_placed_again_in_the_moved_frame():
+    """An anchor or heading fix moves the map: the creation rays move with it, so re-triangulating afterwards
+    lands where the moved point is, not back in the old frame."""
+    from swarmscan.geometry import Rz
+
+    truth = np.array([[1.5, 0.0, 10.4]])
+    T0 = _facing_wall(0.0)
+    store = LandmarkStore()
+    ids = store.add(truth.copy(), np.zeros((1, 3), np.uint8), np.zeros((1, 15, 15), np.uint8), T0, 0.0,
+                    np.radians([5.0]))
+    delta = Pose(Rz(np.radians(2.0)), np.array([0.3, -0.2, 0.1]))
+    store.move(ids, delta)
+    moved = delta.apply(truth)
+    T1 = delta @ _facing_wall(3.0)  # the camera seen in the moved frame
+    px, _ = K.project(T1.inverse().apply(moved))
+    assert retriangulate(store, ids, T1, px, K, 1.5, 1.5) == 1
+    assert np.abs(store.xyz[ids] - moved).max() < 1e-6

@@ -119,6 +119,20 @@ class LandmarkStore:
         self.n += m
         return ids
 
+    def move(self, ids: np.ndarray, delta: Pose) -> None:
+        """Move landmarks ``ids`` by the world-to-world transform ``delta``: positions and the rays they were
+        created along together (``retriangulate`` starts from those rays, so they must stay with the map)."""
+        self.xyz[ids] = delta.apply(self.xyz[ids])
+        self.ray_origin[ids] = delta.apply(self.ray_origin[ids])
+        self.view_dir[ids] = self.view_dir[ids] @ delta.R.T
+
+    def scale_about(self, ids: np.ndarray, pivot: np.ndarray, b: float) -> None:
+        """Scale landmarks ``ids`` (indices or a mask over the first ``n``) by ``b`` about ``pivot``, with the
+        rays they were created along (whose directions a scaling keeps)."""
+        n = self.n
+        self.xyz[:n][ids] = pivot + b * (self.xyz[:n][ids] - pivot)
+        self.ray_origin[:n][ids] = pivot + b * (self.ray_origin[:n][ids] - pivot)
+
 
 def retriangulate(store: LandmarkStore, ids: np.ndarray, T_world_cam: Pose, px: np.ndarray,
                   intrinsics: CameraIntrinsics, min_gain: float, max_error_px: float) -> int:

@@ -589,9 +589,7 @@ class DroneLocalizer:
         n = self.landmarks.n
         young = np.flatnonzero(self.landmarks.created_s[:n] > self._fix_t_s)
         if young.size:
-            self.landmarks.xyz[young] = delta.apply(self.landmarks.xyz[young])
-            self.landmarks.view_dir[young] = self.landmarks.view_dir[young] @ R_turn.T
-            self.landmarks.ray_origin[young] = delta.apply(self.landmarks.ray_origin[young])
+            self.landmarks.move(young, delta)
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
         self.kf.x[3:] = R_turn @ self.kf.x[3:]
         self.R_world_cam = R_turn @ self.R_world_cam
@@ -637,8 +635,9 @@ class DroneLocalizer:
         too_far = float(np.linalg.norm(y)) > drift_m + c.anchor_max_excess_stds * c.anchor_position_std_m
         if too_far or float(y @ np.linalg.solve(P_rel + R, y)) > _CHI2_3DOF_GATE:
             self.n_anchors_refused += 1
-            logger.debug("t=%.1f: anchor %.2f m from the filter refused (drift allowance %.2f m)",
-                         self._t_s or 0.0, float(np.linalg.norm(y)), drift_m)
+            logger.debug("t=%.1f: anchor %.2f m from the filter refused (drift allowance %.2f m; %s)",
+                         self._t_s or 0.0, float(np.linalg.norm(y)), drift_m,
+                         "beyond it" if too_far else "gated out")
             return None
         p_before = self.kf.position
         self.kf.P[:3, :3] += np.eye(3) * drift_m ** 2
@@ -655,10 +654,7 @@ class DroneLocalizer:
         """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
         the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
         and flow windows in progress are restarted (they straddle the change)."""
-        lm = self.landmarks
-        n = lm.n
-        lm.xyz[:n][landmarks] = pivot + b * (lm.xyz[:n][landmarks] - pivot)
-        lm.ray_origin[:n][landmarks] = pivot + b * (lm.ray_origin[:n][landmarks] - pivot)
+        self.landmarks.scale_about(landmarks, pivot, b)
         self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
         if velocity:
             self.kf.x[3:] *= b
@@ -919,8 +915,7 @@ class DroneLocalizer:
                     if lm_idx.size:
                         ids = tracks.landmark[lm_idx]
                         young = ~self._anchored_mask()[ids]
-                        self.landmarks.xyz[ids[young]] = delta.apply(self.landmarks.xyz[ids[young]])
-                        self.landmarks.ray_origin[ids[young]] = delta.apply(self.landmarks.ray_origin[ids[young]])
+                        self.landmarks.move(ids[young], delta)
                         uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
                         err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
                         tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
