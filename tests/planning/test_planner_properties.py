@@ -261,3 +261,22 @@ def test_bridge_captures_turn_the_view_over_both_roof_edges():
         assert i_br[1] < i_roof[0] and i_br[2] > i_roof[-1] and order.index("back") > i_br[3]
     none = plan_mission(PlanRequest(b, 2, 1.0, D, overlap=0.4, resource_m=1e6, gap_m=2.0, bridge_captures=False))
     assert not any(w.bridge and w.segment == "roof" for d in none.drones for w in d.waypoints)
+
+
+def test_scale_climb_rises_and_returns_before_the_first_row_without_captures():
+    b = Box3.from_size((30.0, 20.0, 15.0))
+    plain = plan_mission(PlanRequest(b, 2, 1.0, 5.0, overlap=0.4, resource_m=1e6, gap_m=2.0))
+    climb = plan_mission(PlanRequest(b, 2, 1.0, 5.0, overlap=0.4, resource_m=1e6, gap_m=2.0, scale_climb_m=6.0))
+    assert climb.parameters.scale_climb_m == 6.0 and plain.parameters.scale_climb_m == 0.0
+    for dp, dc in zip(plain.drones, climb.drones, strict=True):
+        first = next(w for w in dc.waypoints if w.capture)
+        before = dc.waypoints[:dc.waypoints.index(first)]
+        top = before[-1]
+        assert top.segment == "deploy" and not top.capture and top.pitch_deg == first.pitch_deg
+        assert np.allclose(top.position, first.position + [0.0, 0.0, 6.0])  # straight up above the row's start
+        assert [w.position.tolist() for w in dc.waypoints if w.capture] == \
+            [w.position.tolist() for w in dp.waypoints if w.capture]  # the same captures, nothing else changed
+        assert dc.path_length_m == pytest.approx(dp.path_length_m + 12.0)
+    assert climb.deconfliction["min_separation_m"] == pytest.approx(plain.deconfliction["min_separation_m"])
+    with pytest.raises(ConfigError, match="scale climb"):
+        plan_mission(PlanRequest(b, 2, 1.0, 5.0, resource_m=1e6, scale_climb_m=-1.0))

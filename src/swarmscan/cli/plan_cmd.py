@@ -44,7 +44,7 @@ def request_from_args(args: argparse.Namespace):
         vfov_deg=args.vfov_deg, footprint_model=args.footprint, reserve_fraction=args.reserve,
         takeoff_height_m=args.takeoff_height, split_by_battery=args.split_by_battery, base_m=base,
         min_separation_m=args.min_separation, yaw_offset_deg=args.yaw_angle_deg, roof_pitch_deg=args.roof_pitch_deg,
-        battery_swap_s=args.battery_swap_s, side_facades=not args.no_side_facades)
+        battery_swap_s=args.battery_swap_s, side_facades=not args.no_side_facades, scale_climb_m=args.scale_climb)
     validate(req)
     return req
 
@@ -145,6 +145,9 @@ def register(subparsers) -> None:
     p.add_argument("--battery-swap-s", type=float, default=60.0, help="ground time between sorties (default 60 s)")
     p.add_argument("--no-side-facades", action="store_true",
                    help="the paper's plan: do not scan the two side facades (x ends) with the outer drones")
+    p.add_argument("--scale-climb", type=float, default=0.0, metavar="METRES",
+                   help="climb this far and back before the first row so the barometer fixes the map's scale "
+                        "(default 0: none, as in the paper)")
     p.add_argument("--base", metavar="X,Y,Z", help="common base outside the scan airspace (default: own corners)")
     p.add_argument("--min-separation", type=float, help="smallest allowed distance between drones (default: G)")
     p.add_argument("--yaw-angle-deg", type=float, default=0.0, help="A: camera yaw to the facade normal (default 0)")

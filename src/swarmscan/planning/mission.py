@@ -30,7 +30,7 @@ from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 MISSION_VERSION = 1
 SEGMENTS = ("takeoff", "deploy", "front", "roof", "back", "left", "right", "return")
 """Segment labels: ``takeoff`` climbs at the start, ``deploy`` flies from the base to a sub-sub-area
-(battery mode), ``front``/``roof``/``back`` scan (transitions into a part carry its label, capture off),
+(battery mode) or climbs and descends before the first row to measure the map's scale (``scale_climb_m``), ``front``/``roof``/``back`` scan (transitions into a part carry its label, capture off),
 ``left``/``right`` scan the side facades x = x_min and x = x_max from D outside (the first and the last
 sub-area's drone), ``return`` flies back and lands."""
 
@@ -149,6 +149,8 @@ class PlanParameters:
     """Formula (5)'s turn budget 2N + M for this fleet, for comparison with the built plan."""
     battery_swap_s: float = 0.0
     """Time on the ground between two sorties of a drone."""
+    scale_climb_m: float = 0.0
+    """Height of the climb before the first row that measures the map's scale (0: none)."""
 
     @property
     def distance_m(self) -> float:

@@ -96,6 +96,10 @@ class PlanRequest:
     corner_captures: bool = True
     """With side facades: two captures of the building's corner (views turned 30 and 60 degrees) at both ends
     of each side snake, so photogrammetry can chain the side to the front and back (battery sorties have none)."""
+    scale_climb_m: float = 0.0
+    """Climb this far straight up before the first row and come back down, camera on the facade, so the
+    barometer measures the monocular map's scale before the first row is flown (0: none, as in the paper;
+    single-sortie plans only). See :attr:`swarmscan.planning.trajectory.ScanGeometry.scale_climb_m`."""
 
     def resolved_camera(self) -> CameraIntrinsics:
         if self.camera is not None:
@@ -161,6 +165,8 @@ def validate(req: PlanRequest) -> None:
         raise ConfigError(f"camera yaw angle A {req.yaw_offset_deg:g} deg must be within [-45, 45]")
     if not (-90.0 <= req.roof_pitch_deg <= -30.0):
         raise ConfigError(f"roof camera pitch R {req.roof_pitch_deg:g} deg must be within [-90, -30]")
+    if not (req.scale_climb_m >= 0.0) or math.isinf(req.scale_climb_m):
+        raise ConfigError(f"scale climb {req.scale_climb_m} must be a finite number >= 0 metres (0: none)")
     if not (req.battery_swap_s >= 0.0) or math.isinf(req.battery_swap_s):
         raise ConfigError(f"battery swap time {req.battery_swap_s} must be >= 0 seconds")
     for name in ("side_facades", "corner_captures", "bridge_captures", "split_by_battery"):
@@ -187,7 +193,7 @@ def scan_geometry(req: PlanRequest, camera: CameraIntrinsics) -> ScanGeometry:
     lowest = min(req.takeoff_height_m, b / 2.0)
     return ScanGeometry(req.distance_m, (a, b), roof_fp, offset, req.overlap, o_h, req.yaw_offset_deg,
                         req.roof_pitch_deg, lowest, BRIDGE_PITCHES_DEG if req.bridge_captures else (),
-                        bool(req.corner_captures))
+                        bool(req.corner_captures), float(req.scale_climb_m))
 
 
 def sides_of(k: int, n_drones: int, side_facades: bool) -> tuple[str, ...]:
@@ -366,7 +372,7 @@ def plan_mission(req: PlanRequest) -> Mission:
         takeoff_height_m=geo.takeoff_height_m, min_separation_m=sep, split_by_battery=req.split_by_battery,
         W_f_m=W[0], W_r_m=W[1], W_b_m=W[2], W_s_m=W_s, side_facades=bool(req.side_facades),
         spiral_turns_formula5=fm.max_turns_multi(resource, size[0], size[1], size[2], n),
-        battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0)
+        battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0, scale_climb_m=geo.scale_climb_m)
     deconf = report.to_dict()
     deconf["limit_m"] = sep
     if req.split_by_battery and W[0] is None:

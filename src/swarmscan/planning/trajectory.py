@@ -87,6 +87,12 @@ class ScanGeometry:
     corner_captures: bool = True
     """Two captures of the building's vertical corner (30 and 60 degrees) at each end of a side facade's snake:
     the side's images look 90 degrees away from the front's and back's, too far apart for feature matching."""
+    scale_climb_m: float = 0.0
+    """Before the first row, climb this far straight up in front of its start and come back down, the camera on
+    the facade (no captures); 0: none, as in the paper. Why: a monocular map's metric scale comes from the
+    optical flow (a few per cent off on a low-cost drone) until the barometer sees a climb, and the first row is
+    flown before the first climb — its end came out up to ~1 m off on a 20 m row. Over a climb of several
+    metres the barometer's change is metric to about a per cent."""
 
     @property
     def H_max_m(self) -> float:
@@ -442,6 +448,18 @@ def bridge_points(grid: ScanGrid, x_m: float, side: str) -> list[RawPoint]:
     return pts if side == "front" else pts[::-1]  # coming off the roof onto the back: the steepest view first
 
 
+def scale_climb_points(grid: ScanGrid, first: RawPoint) -> list[RawPoint]:
+    """The climb of :attr:`ScanGeometry.scale_climb_m` above the first row's start and back, looking as the
+    row will (no captures); empty when it is 0. Labelled ``deploy``: the take-off leg is flown by the adapter's
+    take-off and skipped by the follower, and the facade's segment would start edge detection."""
+    h = grid.geometry.scale_climb_m
+    if h <= 0:
+        return []
+    p0 = np.asarray(first.position, float)
+    return [RawPoint(p0 + np.array([0.0, 0.0, h]), first.yaw_deg, first.pitch_deg, "deploy", False),
+            RawPoint(p0.copy(), first.yaw_deg, first.pitch_deg, "deploy", False)]
+
+
 def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float],
                   z_transit_m: float) -> list[RawPoint]:
     """The paper's full snake: take off, front bottom->top, roof front->back, back top->bottom, return;
@@ -460,8 +478,9 @@ def single_sortie(grid: ScanGrid, base: np.ndarray, x_range: tuple[float, float]
     down = bridge_points(grid, float(roof[-1].position[0]), "back")
     start = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "takeoff", False)]
     end = [RawPoint(np.asarray(base, float), front[0].yaw_deg, 0.0, "return", False)]
-    pts = join([start, front, up, roof, down, back], grid, x_range, z_transit_m,
-               ["takeoff", "takeoff", "roof", "roof", "roof", "back"])
+    climb = scale_climb_points(grid, front[0])
+    pts = join([start, climb, front, up, roof, down, back], grid, x_range, z_transit_m,
+               ["takeoff", "takeoff", "deploy" if climb else "takeoff", "roof", "roof", "roof", "back"])
     if not grid.sides:
         return join([pts, end], grid, x_range, z_transit_m, ["back", "return"])
     best: list[RawPoint] | None = None

@@ -243,6 +243,8 @@ class MissionConfig:
     """Plan sub-sub-areas and several sorties per drone when one battery cannot cover a sub-area (paper 3.4)."""
     side_facades: bool = True
     """The outer drones also scan the side facades (x ends; not in the paper, which leaves them unseen)."""
+    scale_climb_m: float = 0.0
+    """Climb before the first row that lets the barometer fix the map's scale, metres (0: none, as in the paper)."""
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.reserve_fraction < 1.0):
@@ -254,6 +256,8 @@ class MissionConfig:
                 raise ConfigError(f"mission {name} = {getattr(self, name)} must be positive")
         if not (0.0 <= self.overlap < 1.0):
             raise ConfigError(f"mission overlap {self.overlap} must be in [0, 1)")
+        if not 0 <= self.scale_climb_m < 1e3:
+            raise ConfigError(f"mission scale_climb_m {self.scale_climb_m} must be in [0, 1000) metres")
         if self.gap_m < 0 or self.rough_bounds_margin_m < 0:
             raise ConfigError("mission gap_m and rough_bounds_margin_m must be >= 0")
         if self.footprint_model not in ("pinhole", "paper"):
