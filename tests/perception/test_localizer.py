@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import trimesh
 from baselines import VOOnly
 
@@ -185,3 +186,74 @@ def test_an_anchor_farther_than_the_drift_allowance_is_refused_even_inside_the_g
     assert loc.n_anchors_refused == 1 and np.allclose(loc.kf.position, p0)
     shift = loc._fuse_anchor(p0 + np.array([0.0, 0.55, 0.0]))
     assert shift is not None and shift[1] > 0.45
+
+
+def test_landmarks_all_triangulated_since_the_gimbal_turned_are_a_new_piece_of_map():
+    """Tracking can go on through the gimbal's turn from a facade to the roof, so no gap tells the scale filter
+    that the landmarks it now tracks came from keyframes a rotation apart: the turn does. While a landmark from
+    before the turn is still tracked it is the same map; the turn counts once."""
+    from swarmscan.perception.localizer import LocalizerConfig
+
+    for turn_deg, expected in ((20.0, 1), (0.0, 0)):
+        loc = _bare_localizer(LocalizerConfig(new_map_turn_deg=turn_deg))
+        t = 0.0
+        for pitch_deg in np.linspace(0.0, -90.0, 19):  # 0.2 s apart, PnP all along on the facade's landmarks
+            t += 0.2
+            loc._note_gimbal_turn(np.radians(pitch_deg), t)
+            loc._check_new_map(np.array([0.5, t - 0.1]), t)
+        assert loc.flow_filter.n_new_maps == 0  # a landmark from before the turn is still in view
+        for _ in range(3):  # now only landmarks triangulated after the turn
+            t += 0.2
+            loc._note_gimbal_turn(np.radians(-90.0), t)
+            loc._check_new_map(np.array([t - 0.3, t - 0.1]), t)
+        assert loc.flow_filter.n_new_maps == expected
+
+
+@pytest.fixture(scope="module")
+def tall_facade():
+    """The ``small`` scenario's textures on a 30 x 10 x 16 m building: room for a 20 m row and a 9 m climb."""
+    import dataclasses
+
+    from swarmscan.sim.render import make_renderer
+    from swarmscan.sim.scenario import load_scenario
+    from swarmscan.sim.world import build_world
+
+    scn = load_scenario("small")
+    scn = dataclasses.replace(scn, world={**scn.world, "size_m": [30.0, 10.0, 16.0]})
+    renderer = make_renderer(build_world(scn.world_config()))
+    yield scn, renderer
+    renderer.close()
+
+
+def test_a_climb_before_the_first_row_gives_the_row_the_barometers_scale(tall_facade):
+    """Flown from a hover, the first row takes the map's scale from the optical flow over the bootstrap's baseline
+    (4 % off here) and its end is off by that share of the row; a 9 m climb and descent first, which the planner's
+    ``scale_climb_m`` adds, lets the barometer fix the map's scale before the row. Four drones (flow 4 % long or
+    short); on one of them (seed 3) the row's new landmarks still came out ~10 % deep (triangulated from keyframe
+    pairs 0.6 m apart with poses a few centimetres off), so the test asks for a lower median, not for every drone."""
+    import dataclasses
+
+    from seqgen import TelemetryNoise, make_sequence
+
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    scn, renderer = tall_facade
+    D, z0, x0, x1 = 5.0, 2.0, 1.0, 21.0
+    noise = dataclasses.replace(TelemetryNoise(), flow_scale_error=0.04)
+    end_errors = {}
+    for climb_m in (0.0, 9.0):
+        path = [(x0, -D, z0)] + ([(x0, -D, z0 + climb_m), (x0, -D, z0)] if climb_m else []) + [(x1, -D, z0)]
+        for seed in (1, 2, 3, 4):
+            seq = make_sequence(renderer, scn.camera, np.array(path), np.pi / 2, 0.0, speed_mps=1.0,
+                                fps=scn.frame_rate_hz, telemetry_hz=scn.sensors.telemetry_rate_hz, noise=noise,
+                                seed=seed)
+            loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+            for frame, tm in zip(seq.frames, seq.telemetry, strict=True):
+                est = loc.update(frame, tm)
+            end_errors[climb_m, seed] = float(np.linalg.norm(est.T_world_cam.t - seq.T_world_cam_true[-1].t))
+    plain = np.array([end_errors[0.0, s] for s in (1, 2, 3, 4)])
+    climbed = np.array([end_errors[9.0, s] for s in (1, 2, 3, 4)])
+    print(f"row end error, m: from a hover {np.round(plain, 3)}, after a 9 m climb {np.round(climbed, 3)}")
+    assert np.median(plain) > 0.4  # the flow's 4 % over the 20 m row, or most of it
+    assert np.median(climbed) < 0.4 * np.median(plain)
+    assert np.count_nonzero(climbed < plain) >= 3

@@ -68,6 +68,11 @@ class LocalizerConfig:
     new_map_gap_s: float = 1.0
     """PnP resuming after at least this long without it, on landmarks all triangulated since, tracks a new piece
     of map, seconds."""
+    new_map_turn_deg: float = 0.0
+    """PnP on landmarks all triangulated since the gimbal pitch last turned by at least this much tracks a new
+    piece of map too, degrees (0: only gaps count). Tracking can go on through the turn from a facade to the roof;
+    the roof's first landmarks are then triangulated from keyframes a rotation apart and came out 10-15 % short
+    on the paper flights, a scale the flow/map filter, believing the map right to ~1 %, did not question."""
     pnp_max_rotation_jump_rad: float = np.radians(2.5)
     """A PnP rotation farther than this from the IMU prediction is rejected."""
     rotation_lowpass_s: float = 1.5
@@ -278,6 +283,9 @@ class DroneLocalizer:
         self._map_disp = np.zeros(2)  # integrated horizontal PnP displacement, anchor jumps left out, map units
         self._last_pnp_c: np.ndarray | None = None  # the previous PnP camera centre (map)
         self._last_map_t_s = -np.inf  # when PnP last placed the camera on its landmarks
+        self._turn_pitch_rad: float | None = None  # gimbal pitch when the last turn ended (or at the start)
+        self._turn_t_s = -np.inf  # when the gimbal last turned by new_map_turn_deg
+        self._turn_handled = True
         # windows: (t, flow disp, map disp, map position (3,) at the window's start)
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
@@ -415,15 +423,31 @@ class DroneLocalizer:
             return none
         return True, R_wc, (-R_wc @ tvec.ravel()), mask
 
+    def _note_gimbal_turn(self, pitch_rad: float, t_s: float) -> None:
+        """Remember when the gimbal pitch last moved ``new_map_turn_deg`` away from where it had settled."""
+        if self._turn_pitch_rad is None or self.config.new_map_turn_deg <= 0:
+            self._turn_pitch_rad = pitch_rad
+            return
+        if abs(pitch_rad - self._turn_pitch_rad) >= np.radians(self.config.new_map_turn_deg):
+            self._turn_pitch_rad = pitch_rad
+            self._turn_t_s = t_s
+            self._turn_handled = False
+
     def _check_new_map(self, created_s: np.ndarray, t_s: float) -> None:
         """Tell the scale filter when PnP resumes on a piece of map triangulated during a gap in tracking (its
-        scale is the gap's, not the map's before), and restart the scale windows, which would straddle the gap."""
+        scale is the gap's, not the map's before), or when the landmarks it tracks were all triangulated since the
+        gimbal turned, and restart the scale windows, which would straddle the change."""
+        c = self.config
         gap = t_s - self._last_map_t_s
-        if self.config.relearn_new_map_scale and np.isfinite(gap) and gap >= self.config.new_map_gap_s \
-                and float(np.min(created_s)) > self._last_map_t_s:
-            logger.debug("t=%.1f: tracking resumed on a new piece of map after %.1f s", t_s, gap)
+        oldest = float(np.min(created_s))
+        after_gap = np.isfinite(gap) and gap >= c.new_map_gap_s and oldest > self._last_map_t_s
+        after_turn = not self._turn_handled and oldest > self._turn_t_s
+        if c.relearn_new_map_scale and (after_gap or after_turn):
+            logger.debug("t=%.1f: tracking a new piece of map (%s)", t_s,
+                         f"after {gap:.1f} s without" if after_gap else "triangulated since the gimbal turned")
             self.flow_filter.new_map()
             self._restart_scale_windows()
+            self._turn_handled = True
         self._last_map_t_s = t_s
 
     def _restart_scale_windows(self) -> None:
@@ -823,6 +847,7 @@ class DroneLocalizer:
         self.n_frames += 1
         dt_frame = 0.0 if self._t_frame is None else max(0.0, frame.t_s - self._t_frame)
         self._t_frame = frame.t_s
+        self._note_gimbal_turn(float(frame.gimbal_pitch_rad), frame.t_s)
         self._apply_telemetry(telemetry)
         if self.heading is not None:
             self.heading.predict(dt_frame)
