@@ -68,11 +68,11 @@ class LocalizerConfig:
     new_map_gap_s: float = 1.0
     """PnP resuming after at least this long without it, on landmarks all triangulated since, tracks a new piece
     of map, seconds."""
-    new_map_turn_deg: float = 0.0
+    new_map_turn_deg: float = 20.0
     """PnP on landmarks all triangulated since the gimbal pitch last turned by at least this much tracks a new
     piece of map too, degrees (0: only gaps count). Tracking can go on through the turn from a facade to the roof;
-    the roof's first landmarks are then triangulated from keyframes a rotation apart and came out 10-15 % short
-    on the paper flights, a scale the flow/map filter, believing the map right to ~1 %, did not question."""
+    the roof's first landmarks are then triangulated from keyframes a rotation apart and came out 9-15 % off
+    on the paper flights, a scale the flow/map filter, believing the map right to ~1 %, gated its windows out for."""
     pnp_max_rotation_jump_rad: float = np.radians(2.5)
     """A PnP rotation farther than this from the IMU prediction is rejected."""
     rotation_lowpass_s: float = 1.5
