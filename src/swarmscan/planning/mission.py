@@ -30,9 +30,10 @@ from swarmscan.geometry import Box3, CameraIntrinsics, Pose
 MISSION_VERSION = 1
 SEGMENTS = ("takeoff", "deploy", "front", "roof", "back", "left", "right", "return")
 """Segment labels: ``takeoff`` climbs at the start, ``deploy`` flies from the base to a sub-sub-area
-(battery mode) or climbs and descends before the first row to measure the map's scale (``scale_climb_m``), ``front``/``roof``/``back`` scan (transitions into a part carry its label, capture off),
-``left``/``right`` scan the side facades x = x_min and x = x_max from D outside (the first and the last
-sub-area's drone), ``return`` flies back and lands."""
+(battery mode) or climbs and descends before the first row to measure the map's scale (``scale_climb_m``),
+``front``/``roof``/``back`` scan (transitions into a part carry its label, capture off), ``left``/``right``
+scan the side facades x = x_min and x = x_max from D outside (the first and the last sub-area's drone),
+``return`` flies back and lands."""
 
 FACADE_YAW_DEG = {"front": 90.0, "back": -90.0, "left": 0.0, "right": 180.0}
 """Wall segments and the camera yaw (before the offset A) that looks straight at each wall: the control
