@@ -1,12 +1,14 @@
 """Where a flight's position and heading errors grow: per drone, the mean error vector (estimate minus truth)
 and the heading error over consecutive stretches of the flight, with the true height and y to say where.
 
-    .venv/bin/python bench/bench_trajectory_drift.py --run runs/paper [--stretches 24]
+    .venv/bin/python bench/bench_trajectory_drift.py --run runs/paper [--stretches 24] [--window 18-108]
 
 Reads only the run folder's TUM trajectories (``trajectories/<drone>.est.tum`` / ``.gt.tum``). A growing x
 error with a growing heading error is heading drift; a y error growing row after row over the roof with the
 heading steady is the map's scale. The first pose's error is the start's hand placement (the estimate starts at
-the planned start): the floor of the un-aligned MAE.
+the planned start): the floor of the un-aligned MAE. ``--window T0-T1`` adds each drone's MAE and maximum
+within that stretch of mission time, also from the true start (the first pose's error taken off), to compare a
+part of two flights whose timetables differ (e.g. the first rows with and without a scale climb before them).
 """
 
 from __future__ import annotations
@@ -25,7 +27,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, default=Path("runs/paper"), help="a simulated run folder")
     ap.add_argument("--stretches", type=int, default=24, help="how many stretches to split each flight into")
+    ap.add_argument("--window", metavar="T0-T1", help="also the errors within this mission-time window, seconds")
     args = ap.parse_args()
+    window = None
+    if args.window:
+        try:
+            window = tuple(float(x) for x in args.window.split("-"))
+            if len(window) != 2 or not window[0] < window[1]:
+                raise ValueError
+        except ValueError:
+            ap.error(f"--window {args.window!r}: give two times T0-T1 in seconds, T0 < T1")
     rf = RunFolder(args.run)
     for est_path in sorted(rf.trajectories.glob("*.est.tum")):
         drone = est_path.name.split(".")[0]
@@ -37,6 +48,15 @@ def main() -> None:
         norm = np.linalg.norm(err, axis=1)
         print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m; first pose's error "
               f"{np.round(err[0], 3)} m, {norm[0]:.3f} m (the hand placement, which nothing on board observes)")
+        if window is not None:
+            t = est.t_s[ie]
+            sel = (t >= window[0]) & (t <= window[1])
+            if not sel.any():
+                print(f"  window {args.window} s: no pose")
+            else:
+                drift = np.linalg.norm(err - err[0], axis=1)[sel]
+                print(f"  window {args.window} s: MAE {norm[sel].mean():.3f} m, max {norm[sel].max():.3f} m; from the "
+                      f"true start MAE {drift.mean():.3f} m, max {drift.max():.3f} m")
         for w in np.array_split(np.arange(len(ie)), args.stretches):
             if len(w) == 0:
                 continue
