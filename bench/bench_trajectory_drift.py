@@ -46,17 +46,19 @@ def main() -> None:
         yaw_err = np.degrees([np.angle(np.exp(1j * (camera_yaw_rad(est.poses[a].R) - camera_yaw_rad(gt.poses[b].R))))
                               for a, b in zip(ie, ig, strict=True)])
         norm = np.linalg.norm(err, axis=1)
-        print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m; first pose's error "
+        t = est.t_s[ie]
+        print(f"{drone}: {len(ie)} poses, MAE {norm.mean():.3f} m, max {norm.max():.3f} m at t "
+              f"{t[np.argmax(norm)]:.0f} s; first pose's error "
               f"{np.round(err[0], 3)} m, {norm[0]:.3f} m (the hand placement, which nothing on board observes)")
         if window is not None:
-            t = est.t_s[ie]
             sel = (t >= window[0]) & (t <= window[1])
             if not sel.any():
                 print(f"  window {args.window} s: no pose")
             else:
                 drift = np.linalg.norm(err - err[0], axis=1)[sel]
                 print(f"  window {args.window} s: MAE {norm[sel].mean():.3f} m, max {norm[sel].max():.3f} m; from the "
-                      f"true start MAE {drift.mean():.3f} m, max {drift.max():.3f} m")
+                      f"true start MAE {drift.mean():.3f} m, max {drift.max():.3f} m at t "
+                      f"{t[sel][np.argmax(drift)]:.0f} s")
         for w in np.array_split(np.arange(len(ie)), args.stretches):
             if len(w) == 0:
                 continue

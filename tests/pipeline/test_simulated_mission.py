@@ -29,6 +29,7 @@ def test_all_drones_finish_safely_and_within_error_bounds(tiny_run):
     out, flight, scenario = tiny_run
     assert set(flight["drones"]) == {"d0", "d1"}
     for d, s in flight["drones"].items():
+        print(f"{d}: MAE {s['mae_m']:.3f} m, max {s['max_m']:.3f} m")  # the figures quoted above (pytest -s)
         assert s["finished"], d
         assert s["captures_taken"] == s["captures_planned"] > 0, d
         assert s["mae_m"] < MAE_BOUND_M, (d, s["mae_m"])

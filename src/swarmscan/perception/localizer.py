@@ -284,8 +284,7 @@ class DroneLocalizer:
         self._last_pnp_c: np.ndarray | None = None  # the previous PnP camera centre (map)
         self._last_map_t_s = -np.inf  # when PnP last placed the camera on its landmarks
         self._turn_pitch_rad: float | None = None  # gimbal pitch when the last turn ended (or at the start)
-        self._turn_t_s = -np.inf  # when the gimbal last turned by new_map_turn_deg
-        self._turn_handled = True
+        self._turn_t_s = np.inf  # when the gimbal last turned by new_map_turn_deg; inf once that piece was told
         # windows: (t, flow disp, map disp, map position (3,) at the window's start)
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
@@ -431,7 +430,6 @@ class DroneLocalizer:
         if abs(pitch_rad - self._turn_pitch_rad) >= np.radians(self.config.new_map_turn_deg):
             self._turn_pitch_rad = pitch_rad
             self._turn_t_s = t_s
-            self._turn_handled = False
 
     def _check_new_map(self, created_s: np.ndarray, t_s: float) -> None:
         """Tell the scale filter when PnP resumes on a piece of map triangulated during a gap in tracking (its
@@ -441,13 +439,13 @@ class DroneLocalizer:
         gap = t_s - self._last_map_t_s
         oldest = float(np.min(created_s))
         after_gap = np.isfinite(gap) and gap >= c.new_map_gap_s and oldest > self._last_map_t_s
-        after_turn = not self._turn_handled and oldest > self._turn_t_s
+        after_turn = oldest > self._turn_t_s
         if c.relearn_new_map_scale and (after_gap or after_turn):
             logger.debug("t=%.1f: tracking a new piece of map (%s)", t_s,
                          f"after {gap:.1f} s without" if after_gap else "triangulated since the gimbal turned")
             self.flow_filter.new_map()
             self._restart_scale_windows()
-            self._turn_handled = True
+            self._turn_t_s = np.inf
         self._last_map_t_s = t_s
 
     def _restart_scale_windows(self) -> None:

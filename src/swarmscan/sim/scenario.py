@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -256,8 +257,8 @@ class MissionConfig:
                 raise ConfigError(f"mission {name} = {getattr(self, name)} must be positive")
         if not (0.0 <= self.overlap < 1.0):
             raise ConfigError(f"mission overlap {self.overlap} must be in [0, 1)")
-        if not 0 <= self.scale_climb_m < 1e3:
-            raise ConfigError(f"mission scale_climb_m {self.scale_climb_m} must be in [0, 1000) metres")
+        if not (math.isfinite(self.scale_climb_m) and self.scale_climb_m >= 0):
+            raise ConfigError(f"mission scale_climb_m {self.scale_climb_m} must be a finite number >= 0 metres")
         if self.gap_m < 0 or self.rough_bounds_margin_m < 0:
             raise ConfigError("mission gap_m and rough_bounds_margin_m must be >= 0")
         if self.footprint_model not in ("pinhole", "paper"):
