@@ -5,6 +5,7 @@
     .venv/bin/python bench/bench_error_budget.py --scenario small --set sensors.flow_scale_error=0
     .venv/bin/python bench/bench_error_budget.py --scenario paper --set seed=7      # another realisation
     .venv/bin/python bench/bench_error_budget.py --scenario paper --localizer height_scale.enabled=false
+    .venv/bin/python bench/bench_error_budget.py --scenario paper --consensus off   # each drone on its own
 
 Each ``--set section.field=value`` overrides one field of the scenario (``placement``, ``sensors``, ``wind``,
 ``mission``, ``camera``, ...), and ``--set seed=N`` the seed of every random process, validated like the
@@ -80,6 +81,9 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE")
     ap.add_argument("--localizer", action="append", default=[], metavar="[SECTION.]FIELD=VALUE",
                     help="override a LocalizerConfig field, e.g. height_scale.enabled=false")
+    ap.add_argument("--consensus", choices=("on", "off"),
+                    help="the center pulls the drones' frames together where their maps meet (center.consensus; "
+                         "default: its default)")
     ap.add_argument("--out", help="run folder (default: a temporary folder)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -92,8 +96,12 @@ def main() -> None:
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"bench_budget_{scenario.name}_"))
     t0 = time.perf_counter()
     opts = SimulationOptions(mode="lockstep", localizer=localizer)
+    if args.consensus:
+        opts = replace(opts, center=replace(opts.center, consensus=replace(opts.center.consensus,
+                                                                           enabled=args.consensus == "on")))
     flight = run_simulation(scenario, out, opts)
-    print(f"scenario {scenario.name} with {', '.join(args.set + args.localizer) or 'no change'}: run folder {out}, "
+    changes = args.set + args.localizer + ([f"consensus {args.consensus}"] if args.consensus else [])
+    print(f"scenario {scenario.name} with {', '.join(changes) or 'no change'}: run folder {out}, "
           f"{time.perf_counter() - t0:.0f} s wall")
     print(table1(flight))
     for align in ("se3", "sim3"):

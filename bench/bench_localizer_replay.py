@@ -34,7 +34,7 @@ import pickle
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -89,25 +89,37 @@ def record(args) -> None:
     recorded: dict[tuple[str, float], _Window] = {}
     drones = set(args.drones.split(",")) if args.drones else None
 
+    shifts: dict[int, list] = {}  # per localizer: the consensus's shifts since its last frame
+
     class RecordingLocalizer(DroneLocalizer):
-        """The plain localizer, which also keeps its state at each window's start and its inputs in it."""
+        """The plain localizer, which also keeps its state at each window's start and its inputs in it (the
+        center's frame shifts among them, see ``center.consensus``)."""
+
+        def shift_frame(self, delta_m):
+            shifts.setdefault(id(self), []).append(np.array(delta_m, float))
+            super().shift_frame(delta_m)
 
         def update(self, frame, telemetry):
+            shifted = shifts.pop(id(self), [])
             for t0, t1 in windows:
                 if t0 <= frame.t_s <= t1 and (drones is None or frame.drone_id in drones):
                     w = recorded.setdefault((frame.drone_id, t0), _Window(frame.drone_id, t0, t1))
-                    if w.snapshot is None:
+                    first = w.snapshot is None
+                    if first:
                         plain = DroneLocalizer.__new__(DroneLocalizer)
                         plain.__dict__.update(self.__dict__)
                         w.snapshot, w.inputs = pickle.dumps(plain, protocol=5), []
-                    w.inputs.append((frame, list(telemetry)))
+                    # the snapshot already holds this frame's shifts
+                    w.inputs.append((frame, list(telemetry), [] if first else shifted))
             return super().update(frame, telemetry)
 
     t_wall = time.perf_counter()
     end_s = max(t1 for _, t1 in windows) + 1.0
     print(f"flying {args.scenario} to t = {end_s:.0f} s in lock-step -> {out}/run ...", flush=True)
-    run_simulation(scenario, out / "run", SimulationOptions(mode="lockstep", center=CenterConfig(max_mission_s=end_s),
-                                                            localizer=localizer),
+    center = CenterConfig(max_mission_s=end_s)
+    if args.consensus:
+        center = replace(center, consensus=replace(center.consensus, enabled=args.consensus == "on"))
+    run_simulation(scenario, out / "run", SimulationOptions(mode="lockstep", center=center, localizer=localizer),
                    localizer_type=RecordingLocalizer)
     for (drone_id, t0), w in sorted(recorded.items()):
         path = out / f"{drone_id}_{t0:.0f}.segment"
@@ -201,7 +213,9 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
     loc = _upgraded(pickle.loads(segment["snapshot"]))
     loc = _reconfigured(loc, localizer_with_overrides(overrides, loc.config))
     t, err, yaw_err, ratio, p_est = [], [], [], [], []
-    for frame, telemetry in segment["inputs"]:
+    for frame, telemetry, *shifted in segment["inputs"]:
+        for d in (shifted[0] if shifted else []):  # the center's consensus moved the frame before this one
+            loc.shift_frame(d)
         est = loc.update(frame, telemetry)
         p_est.append((frame.t_s, est.T_world_cam.t))
         T_true = truth.pose(segment["drone_id"], frame.t_s)
@@ -274,6 +288,8 @@ def main() -> None:
     rec.add_argument("--localizer", action="append", default=[], metavar="[SECTION.]FIELD=VALUE")
     rec.add_argument("--windows", required=True, help="mission-time windows, e.g. 50-100,170-215 (seconds)")
     rec.add_argument("--drones", help="only these drones, e.g. d0,d2 (default: all)")
+    rec.add_argument("--consensus", choices=("on", "off"), help="the center's consensus (center.consensus; default: "
+                     "its default); its frame shifts are recorded with the inputs and replayed")
     rec.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "swarmscan-segments"))
     rep = sub.add_parser("replay", help="re-run the recorded segments with configuration variants")
     rep.add_argument("folder")

@@ -3,6 +3,8 @@ import pytest
 import trimesh
 from baselines import VOOnly
 
+from swarmscan.errors import InputDataError
+
 
 def _errors(estimates, seq):
     return np.array([np.linalg.norm(e.T_world_cam.t - T.t) for e, T in zip(estimates, seq.T_world_cam_true,
@@ -257,3 +259,54 @@ def test_a_climb_before_the_first_row_gives_the_row_the_barometers_scale(tall_fa
     assert np.median(plain) > 0.4  # the flow's 4 % over the 20 m row, or most of it
     assert np.median(climbed) < 0.4 * np.median(plain)
     assert np.count_nonzero(climbed < plain) >= 3
+
+
+def test_a_shifted_frame_goes_on_shifted(snake_sequence):
+    """What the center's consensus rests on (``DroneLocalizer.shift_frame``): everything metric moves together,
+    so the localizer goes on as it would have, displaced — no jump back towards the old frame from a landmark,
+    a window or the barometer left behind."""
+    import pickle
+
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    seq = snake_sequence
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+    inputs = list(zip(seq.frames, seq.telemetry, strict=True))
+    for f, tm in inputs[:40]:
+        loc.update(f, tm)
+    shifted = pickle.loads(pickle.dumps(loc))
+    d = np.array([0.3, -0.2, 0.1])
+    shifted.shift_frame(d)
+    assert np.allclose(shifted.landmarks.xyz[:loc.landmarks.n] - loc.landmarks.xyz[:loc.landmarks.n], d)
+    diffs, statuses = [], []
+    for f, tm in inputs[40:110]:
+        a, b = loc.update(f, tm), shifted.update(f, tm)
+        diffs.append(b.T_world_cam.t - a.T_world_cam.t)
+        statuses.append(b.status)
+    err = np.linalg.norm(np.array(diffs) - d, axis=1)
+    assert err.max() < 0.03, err.max()
+    assert statuses.count("map") > 0.8 * len(statuses)
+    with pytest.raises(InputDataError):
+        shifted.shift_frame(np.array([np.nan, 0.0, 0.0]))
+
+
+def test_the_camera_is_located_in_another_drones_map(localized):
+    """``DroneLocalizer.locate_in``: another drone's map (here this one's, displaced as a hand placement would
+    displace it) searched in a keyframe's image gives the camera's centre in that map."""
+    from swarmscan.perception.landmarks import LandmarkStore
+
+    loc, estimates, _ = localized
+    kf = [e for e in estimates[len(estimates) // 2:] if e.is_keyframe and e.keyframe_gray is not None][3]
+    offset = np.array([0.35, -0.25, 0.1])
+    other = LandmarkStore(loc.landmarks.patch_half_px)
+    other._grow(loc.landmarks.n)
+    for name in ("xyz", "patch", "view_dir", "created_s"):
+        getattr(other, name)[:loc.landmarks.n] = getattr(loc.landmarks, name)[:loc.landmarks.n]
+    other.xyz[:loc.landmarks.n] += offset
+    other.n = loc.landmarks.n
+    found = loc.locate_in(other, kf.keyframe_gray, kf.T_world_cam, kf.t_s, 40, np.radians(45), 0.0)
+    assert found is not None
+    centre, n_inliers, n_found = found
+    assert n_found >= n_inliers
+    assert n_inliers >= 20
+    assert np.linalg.norm(centre - kf.T_world_cam.t - offset) < 0.05

@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from swarmscan.center.bounds_update import path_length_m, trim_path
+from swarmscan.center.consensus import ConsensusConfig, MapConsensus
 from swarmscan.center.controller import FollowerConfig, WaypointFollower
 from swarmscan.center.events import EventLog
 from swarmscan.center.safety import SafetyConfig, SafetyMonitor
@@ -52,6 +53,9 @@ class CenterConfig:
     """Separation, geofence and battery limits (the separation limit is the mission's when it states one)."""
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     """Neighbouring drones keep to the plan's common timetable (the plan's separation is in time)."""
+    consensus: ConsensusConfig = field(default_factory=ConsensusConfig)
+    """The drones' frames compared where their maps meet and pulled together (needs the perception's
+    localizers: ``shift_frame``, ``locate_in``, ``landmarks``)."""
     keep_distance: bool = True
     """Keep the distance D to the wall from the online map (uneven walls)."""
     detect_edges: bool = True
@@ -171,10 +175,11 @@ class DronePilot:
                 telemetry = self.drone.drain_telemetry()
                 if telemetry:
                     self.battery_frac = telemetry[-1].battery_frac
+                consensus = self.runner.consensus
                 if self.runner.config.localizer_threads:
-                    est, dt = await asyncio.to_thread(_timed_update, self.localizer, frame, telemetry)
+                    est, dt = await asyncio.to_thread(_timed_update, self.localizer, frame, telemetry, consensus)
                 else:
-                    est, dt = _timed_update(self.localizer, frame, telemetry)
+                    est, dt = _timed_update(self.localizer, frame, telemetry, consensus)
                 self.log.vo_time_s += dt
                 self.log.frames_seen += 1
                 T = est.T_world_cam
@@ -396,6 +401,8 @@ class MissionRunner:
         self.safety = SafetyMonitor(volumes, safety_cfg, [p.id for p in mission.drones])
         self.schedule = ScheduleKeeper({p.id: getattr(p, "airspace", p.subarea) for p in mission.drones},
                                        self.config.schedule)
+        self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones}, self.config.consensus) \
+            if self.config.consensus.enabled and len(mission.drones) > 1 else None
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
     # --- shared perception helpers (the online map is one for all drones) ---
@@ -525,8 +532,10 @@ class MissionRunner:
                              self.safety.cfg.min_separation_m)
 
 
-def _timed_update(localizer: Localizer, frame: CameraFrame, telemetry: list[Telemetry]):
-    """One localizer update and the CPU time it took in its thread, seconds.
+def _timed_update(localizer: Localizer, frame: CameraFrame, telemetry: list[Telemetry],
+                  consensus: MapConsensus | None = None):
+    """One localizer update (with the consensus's shifts before it and its search after) and the CPU time it
+    took in its thread, seconds.
 
     OpenCV's RANSAC draws from a per-thread generator: seeding it from the frame makes a run repeatable
     whichever worker thread serves which drone.
@@ -535,7 +544,11 @@ def _timed_update(localizer: Localizer, frame: CameraFrame, telemetry: list[Tele
 
     cv2.setRNGSeed(int(frame.seq) * 7919 + sum(map(ord, frame.drone_id)))
     t0 = time.thread_time()
+    if consensus is not None:
+        consensus.before_update(frame.drone_id, frame.t_s)
     est = localizer.update(frame, telemetry)
+    if consensus is not None:
+        consensus.after_update(frame.drone_id, est, frame.t_s)
     return est, time.thread_time() - t0
 
 

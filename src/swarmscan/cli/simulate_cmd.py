@@ -16,6 +16,8 @@ def add_flight_arguments(p) -> None:
     p.add_argument("--speed-factor", type=float, default=1.0, help="real-time mode: simulated s per wall s")
     p.add_argument("--no-distance-keeping", action="store_true", help="fly the planned distance, ignore the map")
     p.add_argument("--no-edge-detection", action="store_true", help="do not shorten paths at detected edges")
+    p.add_argument("--consensus", choices=["on", "off"],
+                   help="pull the drones' frames together where their maps meet (default: the center's default)")
     p.add_argument("--rough-margin-m", type=float, help="override the scenario's rough-bounds margin, metres")
     p.add_argument("--drones", type=int, help="override the scenario's number of drones")
 
@@ -51,6 +53,8 @@ def scenario_from_args(args):
 
 
 def options_from_args(args):
+    from dataclasses import replace
+
     from swarmscan.center.runner import CenterConfig
     from swarmscan.errors import ConfigError
     from swarmscan.pipeline.simulate import SimulationOptions
@@ -58,6 +62,8 @@ def options_from_args(args):
     if not args.speed_factor > 0:
         raise ConfigError(f"--speed-factor {args.speed_factor} must be positive")
     center = CenterConfig(keep_distance=not args.no_distance_keeping, detect_edges=not args.no_edge_detection)
+    if args.consensus is not None:
+        center = replace(center, consensus=replace(center.consensus, enabled=args.consensus == "on"))
     return SimulationOptions(backend=args.backend, mode="realtime" if args.realtime else "lockstep",
                              speed_factor=args.speed_factor, center=center)
 

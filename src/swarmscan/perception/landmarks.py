@@ -171,3 +171,66 @@ def retriangulate(store: LandmarkStore, ids: np.ndarray, T_world_cam: Pose, px: 
     store.xyz[sel] = X[ok]
     store.parallax_rad[sel] = parallax[ok]
     return int(ok.sum())
+
+
+def refind_candidates(store: LandmarkStore, ids: np.ndarray, T_world_cam: Pose, intrinsics: CameraIntrinsics,
+                      margin_px: int, max_view_change_rad: float, max_candidates: int,
+                      newest_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Which of landmarks ``ids`` to search for in a view from ``T_world_cam``: in front, predicted at least
+    ``margin_px`` inside the image, seen from within ``max_view_change_rad`` of the ray they were created along
+    (the patch must still look alike), at most one per 16-px cell (spread over the image), oldest first (or
+    newest); returns their ids (M,) and predicted pixels (M, 2)."""
+    if ids.size == 0:
+        return ids, np.zeros((0, 2))
+    uv, z = intrinsics.project(T_world_cam.inverse().apply(store.xyz[ids]))
+    w, h = intrinsics.width, intrinsics.height
+    d = store.xyz[ids] - T_world_cam.t
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    similar_view = np.sum(d * store.view_dir[ids], axis=1) > np.cos(max_view_change_rad)
+    ok = ((z > 0.3) & (uv[:, 0] >= margin_px) & (uv[:, 0] < w - margin_px) & (uv[:, 1] >= margin_px)
+          & (uv[:, 1] < h - margin_px) & similar_view)
+    ids, uv = ids[ok], uv[ok]
+    if ids.size == 0:
+        return ids, np.zeros((0, 2))
+    cell = (uv[:, 0] // 16).astype(int) * 1000 + (uv[:, 1] // 16).astype(int)
+    created = store.created_s[ids]
+    order = np.argsort(-created if newest_first else created, kind="stable")
+    _, first = np.unique(cell[order], return_index=True)
+    pick = order[first][:max_candidates]
+    return ids[pick], uv[pick]
+
+
+def match_patches(store: LandmarkStore, ids: np.ndarray, uv: np.ndarray, gray: np.ndarray, radius_px: int,
+                  min_score: float) -> tuple[np.ndarray, np.ndarray]:
+    """Search each landmark's stored patch within ``radius_px`` of its predicted pixel ``uv`` (M, 2) by normalised
+    cross-correlation; returns the ids found (K,) and their sub-pixel positions (K, 2). A match must reach
+    ``min_score`` and clearly beat any other peak in its window (bricks repeat)."""
+    found_ids, found_px = [], []
+    r, ph = radius_px, store.patch_half_px
+    for i in range(len(ids)):
+        u, v = int(round(uv[i, 0])), int(round(uv[i, 1]))
+        win = gray[v - r - ph:v + r + ph + 1, u - r - ph:u + r + ph + 1]
+        tpl = store.patch[ids[i]]
+        if win.shape[0] < tpl.shape[0] or win.shape[1] < tpl.shape[1] or float(tpl.std()) < 4.0:
+            continue
+        res = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+        _, best, _, loc = cv2.minMaxLoc(res)
+        if best < min_score:
+            continue
+        res2 = res.copy()
+        x0, y0 = loc
+        res2[max(0, y0 - 3):y0 + 4, max(0, x0 - 3):x0 + 4] = -1.0
+        if float(res2.max()) > best - 0.08:
+            continue
+        dx = dy = 0.0
+        if 0 < x0 < res.shape[1] - 1:
+            a, b0, cc = res[y0, x0 - 1], res[y0, x0], res[y0, x0 + 1]
+            den = a - 2 * b0 + cc
+            dx = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
+        if 0 < y0 < res.shape[0] - 1:
+            a, b0, cc = res[y0 - 1, x0], res[y0, x0], res[y0 + 1, x0]
+            den = a - 2 * b0 + cc
+            dy = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
+        found_ids.append(ids[i])
+        found_px.append((u - r + x0 + dx, v - r + y0 + dy))
+    return np.asarray(found_ids, np.int64), np.asarray(found_px, float).reshape(-1, 2)

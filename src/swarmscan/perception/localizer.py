@@ -33,7 +33,14 @@ from swarmscan.perception.features import to_gray
 from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
 from swarmscan.perception.kalman import ConstantVelocityKF, KalmanConfig
-from swarmscan.perception.landmarks import LandmarkStore, extract_patches, retriangulate, triangulate
+from swarmscan.perception.landmarks import (
+    LandmarkStore,
+    extract_patches,
+    match_patches,
+    refind_candidates,
+    retriangulate,
+    triangulate,
+)
 from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
@@ -672,6 +679,37 @@ class DroneLocalizer:
         self.n_anchors += 1
         return shift
 
+    def shift_frame(self, delta_m: np.ndarray) -> None:
+        """Translate this drone's whole frame by ``delta_m`` (3,): the filter's position, every landmark, the
+        keyframe, bootstrap and start poses, the windows in progress and the barometer's offsets, so that
+        everything the localizer holds agrees with itself afterwards — what the center does when the drones'
+        maps, compared where they overlap, say where this one sits relative to the others
+        (:mod:`swarmscan.center.consensus`)."""
+        d = np.asarray(delta_m, float).reshape(3)
+        if not np.all(np.isfinite(d)):
+            raise InputDataError(f"shift_frame needs a finite (3,) translation, got {delta_m}")
+        move = Pose(np.eye(3), d)
+        if self.landmarks.n:
+            self.landmarks.move(np.arange(self.landmarks.n), move)
+        self.kf.x[:3] += d
+        if self._kf_pose is not None:
+            self._kf_pose = move @ self._kf_pose
+        if self._boot is not None:
+            self._boot = (move @ self._boot[0], self._boot[1])
+        self._p_start = self._p_start + d
+        self._fix_pivot = self._fix_pivot + d
+        if self._p_prev is not None:
+            self._p_prev = self._p_prev + d
+        if self._last_pnp_c is not None:
+            self._last_pnp_c = self._last_pnp_c + d
+        self._scale_hist = [(t, f, m, p + d) for t, f, m, p in self._scale_hist]
+        if self._height_offset_m is not None:
+            self._height_offset_m += float(d[2])
+        if self._height_offset0_m is not None:
+            self._height_offset0_m += float(d[2])
+        self._height_init = [(t, o + float(d[2])) for t, o in self._height_init]
+        self.scale_observer.shift_buffer(float(d[2]))
+
     def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool) -> None:
         """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
         the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
@@ -748,56 +786,31 @@ class DroneLocalizer:
         if ids.size == 0:
             return np.zeros(0, np.int64), np.zeros((0, 2))
         ids = np.array([i for i in ids if i not in tracked], np.int64)
-        if ids.size == 0:
-            return ids, np.zeros((0, 2))
-        T_cw = T_world_cam.inverse()
-        p_cam = T_cw.apply(lm.xyz[ids])
-        uv, z = self.intrinsics.project(p_cam)
-        margin = c.patch_half_px + c.refind_radius_px + 1
-        w, h = self.intrinsics.width, self.intrinsics.height
-        d = lm.xyz[ids] - T_world_cam.t
-        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        similar_view = np.sum(d * lm.view_dir[ids], axis=1) > np.cos(c.refind_max_view_change_rad)
-        ok = ((z > 0.3) & (uv[:, 0] >= margin) & (uv[:, 0] < w - margin) & (uv[:, 1] >= margin)
-              & (uv[:, 1] < h - margin) & similar_view)
-        ids, uv = ids[ok], uv[ok]
-        if ids.size == 0:
-            return ids, np.zeros((0, 2))
-        # spread the candidates over the image: one per 16-px cell, oldest first
-        cell = (uv[:, 0] // 16).astype(int) * 1000 + (uv[:, 1] // 16).astype(int)
-        order = np.argsort(lm.created_s[ids], kind="stable")
-        _, first = np.unique(cell[order], return_index=True)
-        pick = order[first][: c.refind_max_candidates]
-        found_ids, found_px = [], []
-        r, ph = c.refind_radius_px, c.patch_half_px
-        for i in pick:
-            u, v = int(round(uv[i, 0])), int(round(uv[i, 1]))
-            win = gray[v - r - ph:v + r + ph + 1, u - r - ph:u + r + ph + 1]
-            tpl = lm.patch[ids[i]]
-            if win.shape[0] < tpl.shape[0] or win.shape[1] < tpl.shape[1] or float(tpl.std()) < 4.0:
-                continue
-            res = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-            _, best, _, loc = cv2.minMaxLoc(res)
-            if best < c.refind_min_score:
-                continue
-            # distinctiveness: the best peak must clearly beat any other peak (bricks repeat)
-            res2 = res.copy()
-            x0, y0 = loc
-            res2[max(0, y0 - 3):y0 + 4, max(0, x0 - 3):x0 + 4] = -1.0
-            if float(res2.max()) > best - 0.08:
-                continue
-            dx = dy = 0.0
-            if 0 < x0 < res.shape[1] - 1:
-                a, b0, cc = res[y0, x0 - 1], res[y0, x0], res[y0, x0 + 1]
-                den = a - 2 * b0 + cc
-                dx = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
-            if 0 < y0 < res.shape[0] - 1:
-                a, b0, cc = res[y0 - 1, x0], res[y0, x0], res[y0 + 1, x0]
-                den = a - 2 * b0 + cc
-                dy = 0.5 * (a - cc) / den if abs(den) > 1e-9 else 0.0
-            found_ids.append(ids[i])
-            found_px.append((u - r + x0 + dx, v - r + y0 + dy))
-        return np.asarray(found_ids, np.int64), np.asarray(found_px, float).reshape(-1, 2)
+        ids, uv = refind_candidates(lm, ids, T_world_cam, self.intrinsics, c.patch_half_px + c.refind_radius_px + 1,
+                                    c.refind_max_view_change_rad, c.refind_max_candidates)
+        return match_patches(lm, ids, uv, gray, c.refind_radius_px, c.refind_min_score)
+
+    def locate_in(self, other: LandmarkStore, gray: np.ndarray, T_world_cam: Pose, t_s: float, radius_px: int,
+                  max_view_change_rad: float, min_age_s: float) -> tuple[np.ndarray, int, int] | None:
+        """Where the camera at ``T_world_cam`` (this drone's estimate for the keyframe ``gray``) is in another
+        drone's map: its landmarks at least ``min_age_s`` old searched in the image (newest first: they carry
+        that map's frame as it is now) and the camera centre solved on them with the rotation fixed (the IMU- and
+        wall-steadied one); returns (centre (3,), inliers, landmarks found), or None with fewer than
+        ``anchor_min_points`` found.
+        Reads ``other`` only; the caller keeps its owner from changing it meanwhile."""
+        c = self.config
+        n = other.n
+        ids = np.flatnonzero(other.created_s[:n] <= t_s - min_age_s)
+        ids, uv = refind_candidates(other, ids, T_world_cam, self.intrinsics, c.patch_half_px + radius_px + 1,
+                                    max_view_change_rad, c.refind_max_candidates, newest_first=True)
+        found_ids, found_px = match_patches(other, ids, uv, gray, radius_px, c.refind_min_score)
+        if len(found_ids) < c.anchor_min_points:
+            return None
+        ok, _, c_w, inl = self._pnp(other.xyz[found_ids], found_px, T_world_cam.R, T_world_cam.t)
+        if not ok:
+            return None
+        c_w = self._translation_given_rotation(T_world_cam.R, other.xyz[found_ids[inl]], found_px[inl], c_w)
+        return c_w, int(np.count_nonzero(inl)), len(found_ids)
 
     def _two_view_pose(self, T_ref: Pose, ref_px: np.ndarray, px: np.ndarray, T_now: Pose) -> Pose:
         """This keyframe's pose relative to the reference keyframe ``T_ref`` from the essential matrix (rotation and

@@ -147,6 +147,8 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     flight = _write_flight_outputs(run, mission, result, fleet)
     merge_metrics(run.metrics, "localization",
                   {d: loc.health() for d, loc in localizers.items() if callable(getattr(loc, "health", None))})
+    if runner.consensus is not None:
+        merge_metrics(run.metrics, "consensus", runner.consensus.health())
     return flight
 
 
