@@ -6,7 +6,9 @@ its drift since. Neighbouring drones' sub-areas share a strip of the building (a
 its sub-area's border), so at a keyframe there a drone can find its neighbour's landmarks in its image and solve
 its camera's centre on them: the difference to its own estimate is the offset between the two frames. Replayed on
 the paper scenario's front facade (seed 42, 0-195 s), such offsets matched the truth's to 1-5 cm per axis, while
-the frames themselves were 0.3-0.7 m apart.
+the frames themselves were 0.3-0.7 m apart — except on the other drone's first row (its bootstrap scale: 0.2-0.3 m
+along the row, hence ``skip_first_s``); over the roof one direction's offsets were up to 0.8 m off (a piece of
+the other map triangulated off scale), which the filter's gate refuses.
 
 :class:`MapConsensus` is a Kalman filter on the stacked frame errors ``e_d`` (3 per drone: prior the placement's
 spread, a random walk for the drift). An observation says ``e_j - e_i``; after each, every drone's estimated error
@@ -42,8 +44,10 @@ _CHI2_3DOF_GATE = 14.16
 class ConsensusConfig:
     """How the drones' frames are compared and pulled together."""
 
-    enabled: bool = False
-    """Compare the drones' maps where they meet and shift their frames towards each other."""
+    enabled: bool = True
+    """Compare the drones' maps where they meet and shift their frames towards each other. Flown on six seeds of
+    the paper scenario (`bench/bench_error_budget.py --scenario paper --set seed=N --consensus on|off`): mean MAE
+    0.707 -> 0.568 m, four seeds better, two worse (README)."""
     placement_std_m: float = 0.3
     """Prior spread of each frame's horizontal error (the hand placement), metres."""
     height_std_m: float = 0.15

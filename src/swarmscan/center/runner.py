@@ -401,8 +401,17 @@ class MissionRunner:
         self.safety = SafetyMonitor(volumes, safety_cfg, [p.id for p in mission.drones])
         self.schedule = ScheduleKeeper({p.id: getattr(p, "airspace", p.subarea) for p in mission.drones},
                                        self.config.schedule)
-        self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones}, self.config.consensus) \
-            if self.config.consensus.enabled and len(mission.drones) > 1 else None
+        self.consensus: MapConsensus | None = None
+        """Pulls the drones' frames together where their maps meet (None: off, one drone, or localizers that
+        cannot take part: they need ``shift_frame``, ``locate_in`` and ``landmarks``)."""
+        able = all(all(hasattr(localizers[p.id], a) for a in ("shift_frame", "locate_in", "landmarks"))
+                   for p in mission.drones)
+        if self.config.consensus.enabled and len(mission.drones) > 1:
+            if able:
+                self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones},
+                                              self.config.consensus)
+            else:
+                log.warning("consensus off: these localizers cannot shift their frames or search another's map")
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]
 
     # --- shared perception helpers (the online map is one for all drones) ---
