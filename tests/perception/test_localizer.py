@@ -293,17 +293,11 @@ def test_a_shifted_frame_goes_on_shifted(snake_sequence):
 def test_the_camera_is_located_in_another_drones_map(localized):
     """``DroneLocalizer.locate_in``: another drone's map (here this one's, displaced as a hand placement would
     displace it) searched in a keyframe's image gives the camera's centre in that map."""
-    from swarmscan.perception.landmarks import LandmarkStore
-
     loc, estimates, _ = localized
     kf = [e for e in estimates[len(estimates) // 2:] if e.is_keyframe and e.keyframe_gray is not None][3]
     offset = np.array([0.35, -0.25, 0.1])
-    other = LandmarkStore(loc.landmarks.patch_half_px)
-    other._grow(loc.landmarks.n)
-    for name in ("xyz", "patch", "view_dir", "created_s"):
-        getattr(other, name)[:loc.landmarks.n] = getattr(loc.landmarks, name)[:loc.landmarks.n]
-    other.xyz[:loc.landmarks.n] += offset
-    other.n = loc.landmarks.n
+    other = loc.landmarks.subset(np.arange(loc.landmarks.n))
+    other.xyz[:other.n] += offset
     found = loc.locate_in(other, kf.keyframe_gray, kf.T_world_cam, kf.t_s, 40, np.radians(45), 0.0)
     assert found is not None
     centre, n_inliers, n_found = found

@@ -129,14 +129,8 @@ class _Drone:
 
 def _copy_recent(store: LandmarkStore, t0_s: float, t1_s: float) -> LandmarkStore:
     """The landmarks created in [t0_s, t1_s], copied (what another drone's thread may search)."""
-    n = store.n
-    ids = np.flatnonzero((store.created_s[:n] >= t0_s) & (store.created_s[:n] <= t1_s))
-    out = LandmarkStore(store.patch_half_px)
-    out._grow(len(ids))
-    for name in ("xyz", "rgb", "patch", "view_dir", "ray_origin", "parallax_rad", "created_s"):
-        getattr(out, name)[:len(ids)] = getattr(store, name)[ids]
-    out.n = len(ids)
-    return out
+    created = store.created_s[:store.n]
+    return store.subset(np.flatnonzero((created >= t0_s) & (created <= t1_s)))
 
 
 class MapConsensus:

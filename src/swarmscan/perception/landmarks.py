@@ -119,6 +119,16 @@ class LandmarkStore:
         self.n += m
         return ids
 
+    def subset(self, ids: np.ndarray) -> LandmarkStore:
+        """A new store holding copies of landmarks ``ids`` (renumbered from 0): what another thread may read
+        while this one goes on changing."""
+        out = LandmarkStore(self.patch_half_px)
+        out._grow(len(ids))
+        for name in ("xyz", "rgb", "patch", "view_dir", "ray_origin", "parallax_rad", "created_s"):
+            getattr(out, name)[:len(ids)] = getattr(self, name)[ids]
+        out.n = len(ids)
+        return out
+
     def move(self, ids: np.ndarray, delta: Pose) -> None:
         """Move landmarks ``ids`` by the world-to-world transform ``delta``: positions and the rays they were
         created along together (``retriangulate`` starts from those rays, so they must stay with the map)."""
