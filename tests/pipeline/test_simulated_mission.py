@@ -19,8 +19,9 @@ from swarmscan.sim.truth_store import TruthStore
 # the controller or the machine's floating point. Measured per drone on one machine over this session's versions
 # (MAE / max, m): 0.391 / 0.628 and 0.502 / 0.938; 0.505 / 1.135 and 0.292 / 0.489; 0.360 / 0.541 and
 # 0.262 / 0.465; 0.559 / 1.076 and 0.269 / 0.583 (the version before had passed 0.5 m on another machine); with
-# the gimbal's turn as a new piece of map (next session, same machine) 0.368 / 0.679 and 0.223 / 0.543. The
-# bounds are above all of them with room for that spread.
+# the gimbal's turn as a new piece of map (next session, same machine) 0.368 / 0.679 and 0.223 / 0.543; with the
+# center's consensus (the session after) 0.370 / 0.864 and 0.282 / 0.483. The bounds are above all of them with
+# room for that spread.
 MAE_BOUND_M = 0.7
 MAX_BOUND_M = 1.4
 
