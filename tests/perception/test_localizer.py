@@ -78,19 +78,24 @@ def test_recovers_from_tracking_loss(snake_sequence):
     assert err[70:80].max() < 0.4 and err.mean() < 0.25
 
 
+def _localizer_after(seq, n_frames):
+    """A localizer run over the first ``n_frames`` of ``seq``, and all of its inputs."""
+    from swarmscan.perception.localizer import DroneLocalizer
+
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
+    inputs = list(zip(seq.frames, seq.telemetry, strict=True))
+    for f, tm in inputs[:n_frames]:
+        loc.update(f, tm)
+    return loc, inputs
+
+
 def test_a_localizer_pickled_mid_flight_goes_on_exactly_as_the_original(snake_sequence):
     """What the replay bench (bench/bench_localizer_replay.py) rests on: the whole estimator state survives a
     pickle (OpenCV's detector is rebuilt from its config), so a snapshot fed the same inputs computes the same
     poses and landmarks as the localizer it was taken from."""
     import pickle
 
-    from swarmscan.perception.localizer import DroneLocalizer
-
-    seq = snake_sequence
-    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
-    inputs = list(zip(seq.frames, seq.telemetry, strict=True))
-    for f, tm in inputs[:40]:
-        loc.update(f, tm)
+    loc, inputs = _localizer_after(snake_sequence, 40)
     copy = pickle.loads(pickle.dumps(loc))
     assert copy.landmarks.n == loc.landmarks.n > 0
     for f, tm in inputs[40:70]:
@@ -267,13 +272,7 @@ def test_a_shifted_frame_goes_on_shifted(snake_sequence):
     a window or the barometer left behind."""
     import pickle
 
-    from swarmscan.perception.localizer import DroneLocalizer
-
-    seq = snake_sequence
-    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0])
-    inputs = list(zip(seq.frames, seq.telemetry, strict=True))
-    for f, tm in inputs[:40]:
-        loc.update(f, tm)
+    loc, inputs = _localizer_after(snake_sequence, 40)
     shifted = pickle.loads(pickle.dumps(loc))
     d = np.array([0.3, -0.2, 0.1])
     shifted.shift_frame(d)
