@@ -32,7 +32,7 @@ class FakeLocalizer:
         self.landmarks.xyz[:self.landmarks.n] += d
         self.shifts.append(np.asarray(d))
 
-    def locate_in(self, other, gray, T, t_s, radius_px, max_view, min_age):
+    def locate_in(self, other, gray, T, radius_px, max_view):
         return self.p_true + (other.xyz[0] - _LANDMARK_TRUE), 30, 30
 
     def estimate(self, t_s):

@@ -297,7 +297,7 @@ def test_the_camera_is_located_in_another_drones_map(localized):
     offset = np.array([0.35, -0.25, 0.1])
     other = loc.landmarks.subset(np.arange(loc.landmarks.n))
     other.xyz[:other.n] += offset
-    found = loc.locate_in(other, kf.keyframe_gray, kf.T_world_cam, kf.t_s, 40, np.radians(45), 0.0)
+    found = loc.locate_in(other, kf.keyframe_gray, kf.T_world_cam, 40, np.radians(45))
     assert found is not None
     centre, n_inliers, n_found = found
     assert n_found >= n_inliers

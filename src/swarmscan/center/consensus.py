@@ -185,8 +185,8 @@ class MapConsensus:
             if not snaps or snaps[-1].store.n < c.min_inliers:
                 continue
             snap = snaps[-1]
-            found = loc.locate_in(snap.store, gray, estimate.T_world_cam, t_s, c.search_radius_px,
-                                  np.radians(c.max_view_change_deg), 0.0)
+            found = loc.locate_in(snap.store, gray, estimate.T_world_cam, c.search_radius_px,
+                                  np.radians(c.max_view_change_deg))
             if found is None or found[1] < max(c.min_inliers, c.min_inlier_ratio * found[2]):
                 continue
             centre, n_inl, _ = found

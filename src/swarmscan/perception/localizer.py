@@ -790,19 +790,18 @@ class DroneLocalizer:
                                     c.refind_max_view_change_rad, c.refind_max_candidates)
         return match_patches(lm, ids, uv, gray, c.refind_radius_px, c.refind_min_score)
 
-    def locate_in(self, other: LandmarkStore, gray: np.ndarray, T_world_cam: Pose, t_s: float, radius_px: int,
-                  max_view_change_rad: float, min_age_s: float) -> tuple[np.ndarray, int, int] | None:
+    def locate_in(self, other: LandmarkStore, gray: np.ndarray, T_world_cam: Pose, radius_px: int,
+                  max_view_change_rad: float) -> tuple[np.ndarray, int, int] | None:
         """Where the camera at ``T_world_cam`` (this drone's estimate for the keyframe ``gray``) is in another
-        drone's map: its landmarks at least ``min_age_s`` old searched in the image (newest first: they carry
+        drone's map (a copy of the landmarks it offers): they are searched in the image (newest first: they carry
         that map's frame as it is now) and the camera centre solved on them with the rotation fixed (the IMU- and
         wall-steadied one); returns (centre (3,), inliers, landmarks found), or None with fewer than
         ``anchor_min_points`` found.
         Reads ``other`` only; the caller keeps its owner from changing it meanwhile."""
         c = self.config
-        n = other.n
-        ids = np.flatnonzero(other.created_s[:n] <= t_s - min_age_s)
-        ids, uv = refind_candidates(other, ids, T_world_cam, self.intrinsics, c.patch_half_px + radius_px + 1,
-                                    max_view_change_rad, c.refind_max_candidates, newest_first=True)
+        ids, uv = refind_candidates(other, np.arange(other.n), T_world_cam, self.intrinsics,
+                                    c.patch_half_px + radius_px + 1, max_view_change_rad, c.refind_max_candidates,
+                                    newest_first=True)
         found_ids, found_px = match_patches(other, ids, uv, gray, radius_px, c.refind_min_score)
         if len(found_ids) < c.anchor_min_points:
             return None
