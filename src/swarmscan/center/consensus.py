@@ -5,7 +5,8 @@ placement of the drone at its start (0.3 m per axis in the paper scenario, which
 its drift since. Neighbouring drones' sub-areas share a strip of the building (a camera at D = 5 m sees ~5 m past
 its sub-area's border), so at a keyframe there a drone can find its neighbour's landmarks in its image and solve
 its camera's centre on them: the difference to its own estimate is the offset between the two frames. Replayed on
-the paper scenario's front facade (seed 42, 0-195 s), such offsets matched the truth's to 1-5 cm per axis, while
+the paper scenario's front facade (seed 42, 0-195 s; `bench/bench_consensus_offsets.py`), such offsets matched the
+truth's to a median of 2-4 cm per axis (90th percentile 5-13 cm, the largest along the row), while
 the frames themselves were 0.3-0.7 m apart — except on the other drone's first row (its bootstrap scale: 0.2-0.3 m
 along the row, hence ``skip_first_s``); over the roof one direction's offsets were up to 0.8 m off (a piece of
 the other map triangulated off scale), which the filter's gate refuses.
@@ -55,7 +56,7 @@ class ConsensusConfig:
     drift_m_per_sqrt_s: float = 0.01
     """Random walk of each frame's error with time (the map's drift), metres per square-root second."""
     observation_std_m: float = 0.05
-    """Error of one offset observation per axis, metres (replayed: 1-5 cm)."""
+    """Error of one offset observation per axis, metres (replayed: median 2-4 cm, 90th percentile 5-13 cm)."""
     min_interval_s: float = 5.0
     """At most one observation per ordered pair of drones in this long (consecutive keyframes see the same
     landmarks: their errors are not independent), seconds."""
