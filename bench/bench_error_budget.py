@@ -6,6 +6,8 @@
     .venv/bin/python bench/bench_error_budget.py --scenario paper --set seed=7      # another realisation
     .venv/bin/python bench/bench_error_budget.py --scenario paper --localizer height_scale.enabled=false
     .venv/bin/python bench/bench_error_budget.py --scenario paper --consensus off   # each drone on its own
+    .venv/bin/python bench/bench_error_budget.py --scenario paper --consensus-set height_reference=true
+    .venv/bin/python bench/bench_error_budget.py --scenario paper-targets --targets off   # markers, no survey
 
 Each ``--set section.field=value`` overrides one field of the scenario (``placement``, ``sensors``, ``wind``,
 ``mission``, ``camera``, ...), and ``--set seed=N`` the seed of every random process, validated like the
@@ -27,6 +29,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from swarmscan.center.consensus import ConsensusConfig
+from swarmscan.center.runner import CenterConfig
 from swarmscan.errors import ConfigError
 from swarmscan.evaluation.trajectory import run_trajectory_errors
 from swarmscan.perception.localizer import LocalizerConfig
@@ -57,22 +61,27 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
     return Scenario.from_dict(d)
 
 
-def localizer_with_overrides(assignments: list[str], base: LocalizerConfig | None = None) -> LocalizerConfig:
-    """``base`` (the default localizer config if None) with ``field=value`` or ``section.field=value``
-    assignments."""
-    cfg = base or LocalizerConfig()
+def config_with_overrides(assignments: list[str], base, flag: str, example: str):
+    """The dataclass config ``base`` with ``field=value`` or ``section.field=value`` assignments."""
+    cfg = base
     for a in assignments:
-        section, name, value = _assignment(a, "--localizer", "height_scale.enabled=false")
+        section, name, value = _assignment(a, flag, example)
         if section and not hasattr(cfg, section):
-            raise ValueError(f"--localizer {a!r}: LocalizerConfig has no section {section!r}")
+            raise ValueError(f"{flag} {a!r}: {type(cfg).__name__} has no section {section!r}")
         current = getattr(getattr(cfg, section) if section else cfg, name, None)
         if isinstance(value, str) and current is not None and not isinstance(current, str):
-            raise ValueError(f"--localizer {a!r}: {name} is {type(current).__name__}, not text")
+            raise ValueError(f"{flag} {a!r}: {name} is {type(current).__name__}, not text")
         if section:
             cfg = replace(cfg, **{section: replace(getattr(cfg, section), **{name: value})})
         else:
             cfg = replace(cfg, **{name: value})
     return cfg
+
+
+def localizer_with_overrides(assignments: list[str], base: LocalizerConfig | None = None) -> LocalizerConfig:
+    """``base`` (the default localizer config if None) with ``field=value`` or ``section.field=value``
+    assignments."""
+    return config_with_overrides(assignments, base or LocalizerConfig(), "--localizer", "height_scale.enabled=false")
 
 
 def main() -> None:
@@ -84,23 +93,31 @@ def main() -> None:
     ap.add_argument("--consensus", choices=("on", "off"),
                     help="the center pulls the drones' frames together where their maps meet (center.consensus; "
                          "default: its default)")
+    ap.add_argument("--consensus-set", action="append", default=[], metavar="[SECTION.]FIELD=VALUE",
+                    help="override a ConsensusConfig field, e.g. height_reference=true or targets.min_markers=1")
+    ap.add_argument("--targets", choices=("on", "off"), default="on",
+                    help="hand the center the survey of the scenario's targets, if it has any (paper-targets)")
     ap.add_argument("--out", help="run folder (default: a temporary folder)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     try:
         scenario = with_overrides(load_scenario(args.scenario), args.set)
         localizer = localizer_with_overrides(args.localizer)
+        consensus = config_with_overrides(args.consensus_set, ConsensusConfig(), "--consensus-set",
+                                          "height_reference=true")
     except (ConfigError, TypeError, ValueError) as exc:  # a bad field name or value: one line, exit 2
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"bench_budget_{scenario.name}_"))
     t0 = time.perf_counter()
-    opts = SimulationOptions(mode="lockstep", localizer=localizer)
     if args.consensus:
-        opts = replace(opts, center=replace(opts.center, consensus=replace(opts.center.consensus,
-                                                                           enabled=args.consensus == "on")))
+        consensus = replace(consensus, enabled=args.consensus == "on")
+    opts = SimulationOptions(mode="lockstep", localizer=localizer, use_targets=args.targets == "on",
+                             center=replace(CenterConfig(), consensus=consensus))
     flight = run_simulation(scenario, out, opts)
-    changes = args.set + args.localizer + ([f"consensus {args.consensus}"] if args.consensus else [])
+    changes = (args.set + args.localizer + ([f"consensus {args.consensus}"] if args.consensus else [])
+               + [f"consensus {a}" for a in args.consensus_set]
+               + (["targets off"] if args.targets == "off" else []))
     print(f"scenario {scenario.name} with {', '.join(changes) or 'no change'}: run folder {out}, "
           f"{time.perf_counter() - t0:.0f} s wall")
     print(table1(flight))

@@ -55,6 +55,11 @@ class RunFolder:
         return self.trajectories / f"{drone_id}.{kind}.tum"
 
     @property
+    def targets(self) -> Path:
+        """The surveyed targets' corners the center was given (absent: none)."""
+        return self.root / "targets.json"
+
+    @property
     def online_map(self) -> Path:
         return self.root / "online_map.ply"
 

@@ -13,6 +13,7 @@ from swarmscan.center.consensus import ConsensusConfig, MapConsensus
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import Pose
 from swarmscan.perception.landmarks import LandmarkStore
+from swarmscan.perception.targets import TargetFix
 
 _LANDMARK_TRUE = np.array([10.0, 0.0, 5.0])
 
@@ -27,6 +28,12 @@ class FakeLocalizer:
             self.landmarks.add((_LANDMARK_TRUE + self.e)[None], np.zeros((1, 3), np.uint8),
                                np.zeros((1, 3, 3), np.uint8), Pose.identity(), 0.0)
 
+    baro_drift_m = 0.0  # the barometer's drift since the start (its height is the truth plus this)
+
+    def barometric_z_m(self):
+        # as the real localizer's: the barometer's z in the drone's frame, its start offset moved with the shifts
+        return self.p_true[2] + self.baro_drift_m + float(sum(s[2] for s in self.shifts))
+
     def shift_frame(self, d):
         self.e = self.e + d
         self.landmarks.xyz[:self.landmarks.n] += d
@@ -40,9 +47,25 @@ class FakeLocalizer:
                                T_world_cam=Pose(np.eye(3), self.p_true + self.e), t_s=t_s)
 
 
-def _fly(errors, order_by_tick, config=None, t_end_s=20.0):
+class FakeTargets:
+    """Stands in for the surveyed targets' locator: a drone whose true x is below ``seen_below_x_m`` sees them and
+    is given its true camera centre (what a sighting measures, to its few centimetres)."""
+
+    def __init__(self, locs, seen_below_x_m=2.5):
+        self.locs = locs
+        self.seen_below_x_m = seen_below_x_m
+
+    def locate(self, gray, T_guess):
+        for loc in self.locs.values():
+            if np.allclose(T_guess.t, loc.p_true + loc.e) and loc.p_true[0] < self.seen_below_x_m:
+                return TargetFix(Pose(np.eye(3), loc.p_true.copy()), (0, 1), 0.3)
+        return None
+
+
+def _fly(errors, order_by_tick, config=None, t_end_s=20.0, targets=False):
     locs = {f"d{k}": FakeLocalizer([5.0 * k, -5.0, 3.0], e) for k, e in enumerate(errors)}
-    cons = MapConsensus(locs, config or ConsensusConfig(enabled=True, skip_first_s=0.0))
+    cons = MapConsensus(locs, config or ConsensusConfig(enabled=True, skip_first_s=0.0),
+                        FakeTargets(locs) if targets else None)
     applied_at = []
     for tick, t in enumerate(np.arange(0.0, t_end_s, 0.2)):
         for d in order_by_tick(tick, sorted(locs)):
@@ -81,6 +104,38 @@ def test_the_result_does_not_depend_on_which_drone_runs_first():
         assert np.array_equal(a[d].e, b[d].e)
 
 
+def test_a_drone_that_sees_the_targets_takes_its_frame_to_the_world_and_the_others_follow():
+    e0, e1 = np.array([0.25, -0.3, 0.05]), np.array([-0.2, 0.35, -0.05])
+    locs, cons, _ = _fly([e0, e1], lambda k, ids: ids, targets=True, t_end_s=30.0)
+    assert cons.n_target_observations >= 5 and cons.n_observations >= 2
+    # d0 (at x = 0) sees the targets; d1 only d0's map: both end in the world frame itself, not at their mean
+    assert np.linalg.norm(locs["d0"].e) < 0.03
+    assert np.linalg.norm(locs["d1"].e) < 0.05
+    h = cons.health()
+    assert h["target_observations"] == cons.n_target_observations and h["target_refused"] == 0
+
+
+def test_one_drone_alone_is_corrected_by_the_targets():
+    e0 = np.array([0.4, 0.2, -0.1])
+    locs, cons, _ = _fly([e0], lambda k, ids: ids, targets=True)
+    assert cons.n_observations == 0 and cons.n_target_observations > 0
+    assert np.linalg.norm(locs["d0"].e) < 0.03
+
+
+@pytest.mark.parametrize("baro_drift_m", [0.0, 0.12])
+def test_the_barometer_pulls_a_drifted_height_back_to_within_its_own_drift(baro_drift_m):
+    FakeLocalizer.baro_drift_m = baro_drift_m
+    try:
+        cfg = ConsensusConfig(height_reference=True, height_every_s=10.0, height_drift_m_per_sqrt_s=0.04)
+        on, cons, _ = _fly([np.array([0.0, 0.0, 0.8])], lambda k, ids: ids, config=cfg, t_end_s=300.0)
+        off, _, _ = _fly([np.array([0.0, 0.0, 0.8])], lambda k, ids: ids, config=ConsensusConfig(), t_end_s=300.0)
+    finally:
+        FakeLocalizer.baro_drift_m = 0.0
+    assert cons.health()["height_observations"] >= 20
+    assert abs(on["d0"].e[2] - baro_drift_m) < 0.08 and np.allclose(on["d0"].e[:2], 0.0)
+    assert off["d0"].e[2] == 0.8
+
+
 def test_an_offset_beyond_the_limit_is_refused():
     locs, cons, _ = _fly([np.zeros(3), np.array([0.0, 3.0, 0.0])], lambda k, ids: ids)
     assert cons.n_observations == 0 and cons.n_refused > 0
@@ -108,3 +163,5 @@ def test_the_simulate_command_switches_it():
     assert not options_from_args(p.parse_args(["--consensus", "off"])).center.consensus.enabled
     with pytest.raises(SystemExit):
         p.parse_args(["--consensus", "maybe"])
+    assert options_from_args(p.parse_args([])).use_targets
+    assert not options_from_args(p.parse_args(["--targets", "off"])).use_targets

@@ -277,6 +277,9 @@ def test_a_shifted_frame_goes_on_shifted(snake_sequence):
     d = np.array([0.3, -0.2, 0.1])
     shifted.shift_frame(d)
     assert np.allclose(shifted.landmarks.xyz[:loc.landmarks.n] - loc.landmarks.xyz[:loc.landmarks.n], d)
+    # the barometer's z since the start moves with the frame (the consensus takes the shifts back out of it)
+    assert loc.barometric_z_m() is not None
+    assert shifted.barometric_z_m() - loc.barometric_z_m() == pytest.approx(d[2])
     diffs, statuses = [], []
     for f, tm in inputs[40:110]:
         a, b = loc.update(f, tm), shifted.update(f, tm)

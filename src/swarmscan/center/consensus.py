@@ -14,8 +14,15 @@ the other map triangulated off scale), which the filter's gate refuses.
 :class:`MapConsensus` is a Kalman filter on the stacked frame errors ``e_d`` (3 per drone: prior the placement's
 spread, a random walk for the drift). An observation says ``e_j - e_i``; after each, every drone's estimated error
 is removed from its frame (``DroneLocalizer.shift_frame``), so that all frames move towards their common mean: with
-three drones the placement's part of each drone's error shrinks by about sqrt(3). Nothing absolute is observed —
-the mean of the placements stays — and nothing of the truth is read.
+three drones the placement's part of each drone's error shrinks by about sqrt(3). From the maps alone nothing
+absolute is observed — the mean of the placements stays — and nothing of the truth is read.
+
+Two absolute references can join the same filter. Surveyed targets (:mod:`swarmscan.perception.targets`, when the
+center is given a survey): a drone's keyframe showing a target pair gives its camera centre in the world frame
+itself, an observation of ``e_i`` alone, which the maps' overlaps then carry to the others. The barometer
+(``height_reference``): its height since the start is off only by its slow drift, bounded, where the map's z drifts
+without bound; each drone's two drift states (now and at the start) are in the filter, and the comparison observes
+``e_i,z`` against their difference.
 
 Determinism: the localizers run in worker threads, so nothing here reads a map while its owner changes it, and
 nothing depends on which drone's thread ran first. Each drone publishes a copy of its recent landmarks every
@@ -35,10 +42,11 @@ import numpy as np
 
 from swarmscan.errors import ConfigError
 from swarmscan.perception.landmarks import LandmarkStore
+from swarmscan.perception.targets import TargetConfig, TargetLocator
 
 log = logging.getLogger(__name__)
 
-_CHI2_3DOF_GATE = 14.16
+_CHI2_GATE = {1: 10.83, 3: 14.16}  # 99.9 % by degrees of freedom
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,9 @@ class ConsensusConfig:
     """Prior spread of each frame's vertical error (the barometer's offset), metres."""
     drift_m_per_sqrt_s: float = 0.01
     """Random walk of each frame's error with time (the map's drift), metres per square-root second."""
+    height_drift_m_per_sqrt_s: float = 0.01
+    """... of its vertical error (over the roof the map's z drifted by 0.4 m in 120 s, ~0.04 m per root second;
+    only the barometer, ``height_reference``, observes it)."""
     observation_std_m: float = 0.05
     """Error of one offset observation per axis, metres (replayed: median 2-4 cm, 90th percentile 5-13 cm)."""
     min_interval_s: float = 5.0
@@ -84,14 +95,31 @@ class ConsensusConfig:
     max_view_change_deg: float = 45.0
     """Landmarks seen from within this angle of their creating view are searched, degrees (two neighbours see
     their shared strip from either side)."""
+    height_reference: bool = False
+    """Observe each frame's vertical error against the barometer's height since the start (the map's z drifts
+    without bound, over the roof by up to 1 m; the barometer's only by its slow drift), every ``height_every_s``."""
+    height_every_s: float = 10.0
+    """How often each drone's height is compared with its barometer, seconds."""
+    baro_drift_std_m: float = 0.15
+    """Spread of the barometer's slow drift (stationary), metres: the reference is only this good."""
+    baro_drift_tau_s: float = 60.0
+    """Correlation time of the barometer's drift, seconds."""
+    height_observation_std_m: float = 0.06
+    """Error of one comparison besides the drift (the reading's noise, the estimate's own), metres."""
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    """Surveyed targets, when the center is given a survey: each sighting observes one drone's frame error
+    itself (absolute), which the maps' overlaps cannot."""
 
     def __post_init__(self) -> None:
         for name in ("placement_std_m", "height_std_m", "observation_std_m", "snapshot_every_s", "snapshot_window_s",
-                     "max_offset_m"):
+                     "max_offset_m", "height_every_s", "baro_drift_std_m", "baro_drift_tau_s",
+                     "height_observation_std_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"consensus.{name} must be > 0, got {getattr(self, name)}")
-        if self.drift_m_per_sqrt_s < 0 or self.min_interval_s < 0 or self.min_age_s < 0 or self.lag_s <= 0:
-            raise ConfigError("consensus: drift_m_per_sqrt_s, min_interval_s and min_age_s must be >= 0, lag_s > 0")
+        if min(self.drift_m_per_sqrt_s, self.height_drift_m_per_sqrt_s, self.min_interval_s, self.min_age_s) < 0 \
+                or self.lag_s <= 0:
+            raise ConfigError("consensus: drift_m_per_sqrt_s, height_drift_m_per_sqrt_s, min_interval_s and min_age_s "
+                              "must be >= 0, lag_s > 0")
         if not 0 <= self.min_inlier_ratio <= 1 or self.skip_first_s < 0:
             raise ConfigError(f"consensus: min_inlier_ratio ({self.min_inlier_ratio}) must be in [0, 1] and "
                               f"skip_first_s ({self.skip_first_s}) >= 0")
@@ -110,10 +138,10 @@ class _Snapshot:
 class _Observation:
     t_s: float
     i: int
-    j: int
-    offset_m: np.ndarray  # e_j(snapshot) - e_i(t_s)
+    j: int  # -1: the world frame itself (a surveyed target), whose error is 0; -2: the barometer (z only)
+    offset_m: np.ndarray  # e_j(snapshot) - e_i(t_s); for the barometer (1,): its z minus the estimate's
     t_snapshot_s: float
-    n_inliers: int
+    n_inliers: int  # landmarks, or markers
 
 
 @dataclass
@@ -126,6 +154,8 @@ class _Drone:
     last_snapshot_s: float = -np.inf
     first_frame_s: float | None = None
     last_obs_s: dict[str, float] = field(default_factory=dict)
+    last_target_s: float = -np.inf
+    last_height_s: float = -np.inf
 
 
 def _copy_recent(store: LandmarkStore, t0_s: float, t1_s: float) -> LandmarkStore:
@@ -137,19 +167,29 @@ def _copy_recent(store: LandmarkStore, t0_s: float, t1_s: float) -> LandmarkStor
 class MapConsensus:
     """The drones' frame errors, estimated from their maps' overlaps (see the module docstring)."""
 
-    def __init__(self, localizers: dict, config: ConsensusConfig | None = None):
+    def __init__(self, localizers: dict, config: ConsensusConfig | None = None, targets: TargetLocator | None = None):
         self.config = config or ConsensusConfig()
         c = self.config
+        self.targets = targets
+        """Finds the surveyed targets in a drone's keyframes (None: no survey, nothing absolute observed)."""
         self.ids = sorted(localizers)
         self._drones = {d: _Drone(k, localizers[d]) for k, d in enumerate(self.ids)}
         n = len(self.ids)
-        self.x = np.zeros(3 * n)
-        self.P = np.diag(np.tile([c.placement_std_m ** 2, c.placement_std_m ** 2, c.height_std_m ** 2], n))
+        # state: each frame's error e_d (3 per drone), then each barometer's drift now and at the start (2 per
+        # drone; perfectly correlated at first) if they are used; the barometer's z since the start is off by their
+        # difference
+        self._m = (5 if c.height_reference else 3) * n
+        self.x = np.zeros(self._m)
+        self.P = np.zeros((self._m, self._m))
+        self.P[:3 * n, :3 * n] = np.diag(np.tile([c.placement_std_m ** 2, c.placement_std_m ** 2,
+                                                  c.height_std_m ** 2], n))
+        if c.height_reference:
+            self.P[3 * n:, 3 * n:] = np.kron(np.eye(n), np.full((2, 2), c.baro_drift_std_m ** 2))
         self._t_filter_s: float | None = None
         self._queue: list[_Observation] = []
         self._lock = threading.Lock()
-        self.n_observations = 0
-        self.n_refused = 0
+        self._used = {"map": 0, "target": 0, "height": 0}
+        self._refused = {"map": 0, "target": 0, "height": 0}
 
     # ------------------------------------------------------------------ called from each drone's thread
     def before_update(self, drone_id: str, t_s: float) -> None:
@@ -175,8 +215,28 @@ class MapConsensus:
             with self._lock:
                 dr.snapshots = [*dr.snapshots[-2:], _Snapshot(t_s, store)]
             dr.last_snapshot_s = t_s
+        if c.height_reference and t_s - dr.last_height_s >= c.height_every_s and estimate is not None \
+                and getattr(estimate, "T_world_cam", None) is not None:
+            z_baro = getattr(loc, "barometric_z_m", lambda: None)()
+            if z_baro is not None:
+                dr.last_height_s = t_s
+                with self._lock:  # the barometer's offset moved with the frame: back to where it was found
+                    z_baro -= float(self._shift_until(dr, t_s)[2])
+                    self._queue.append(_Observation(t_s, dr.index, -2,
+                                                    np.array([z_baro - float(estimate.T_world_cam.t[2])]), t_s, 1))
         gray = getattr(estimate, "keyframe_gray", None)
         if not getattr(estimate, "is_keyframe", False) or gray is None:
+            return
+        if self.targets is not None and t_s - dr.last_target_s >= c.targets.every_s:
+            fix = self.targets.locate(gray, estimate.T_world_cam)
+            if fix is not None:
+                dr.last_target_s = t_s
+                obs = _Observation(t_s, dr.index, -1, fix.T_world_cam.t - estimate.T_world_cam.t, t_s, len(fix.ids))
+                with self._lock:
+                    self._queue.append(obs)
+                log.debug("%s t=%.1f: targets %s put it %s m from its own estimate (rms %.2f px)", drone_id, t_s,
+                          fix.ids, np.round(obs.offset_m, 3), fix.rms_px)
+        if len(self.ids) < 2:
             return
         for other in self.ids:
             if other == drone_id or t_s - dr.last_obs_s.get(other, -np.inf) < c.min_interval_s:
@@ -216,32 +276,65 @@ class MapConsensus:
         for obs in ready:
             self._observe(obs)
 
+    def _predict(self, t_s: float) -> None:
+        c = self.config
+        if self._t_filter_s is not None and t_s > self._t_filter_s:
+            dt = t_s - self._t_filter_s
+            n = len(self.ids)
+            e = np.arange(3 * n)
+            self.P[e, e] += np.tile([c.drift_m_per_sqrt_s ** 2, c.drift_m_per_sqrt_s ** 2,
+                                     c.height_drift_m_per_sqrt_s ** 2], n) * dt
+            if self._m > 3 * n:  # the barometers' drift now decays towards 0; the start's stays
+                phi = np.exp(-dt / c.baro_drift_tau_s)
+                now = 3 * n + 2 * np.arange(n)
+                F = np.ones(self._m)
+                F[now] = phi
+                self.x *= F
+                self.P *= np.outer(F, F)
+                self.P[now, now] += c.baro_drift_std_m ** 2 * (1.0 - phi ** 2)
+        self._t_filter_s = t_s if self._t_filter_s is None else max(self._t_filter_s, t_s)
+
     def _observe(self, obs: _Observation) -> None:
         c = self.config
-        if self._t_filter_s is not None and obs.t_s > self._t_filter_s:
-            self.P[np.diag_indices_from(self.P)] += c.drift_m_per_sqrt_s ** 2 * (obs.t_s - self._t_filter_s)
-        self._t_filter_s = obs.t_s if self._t_filter_s is None else max(self._t_filter_s, obs.t_s)
-        di, dj = self._drones[self.ids[obs.i]], self._drones[self.ids[obs.j]]
+        self._predict(obs.t_s)
+        kind = "map" if obs.j >= 0 else ("target" if obs.j == -1 else "height")
+        di = self._drones[self.ids[obs.i]]
         inf = np.inf
-        # in the frames as they are once every queued shift is taken
-        z = (obs.offset_m + (self._shift_until(dj, inf) - self._shift_until(dj, obs.t_snapshot_s))
-             - (self._shift_until(di, inf) - self._shift_until(di, obs.t_s)))
         n = len(self.ids)
-        H = np.zeros((3, 3 * n))
-        H[:, 3 * obs.j:3 * obs.j + 3] = np.eye(3)
+        # in the frames as they are once every queued shift is taken
+        mine = self._shift_until(di, inf) - self._shift_until(di, obs.t_s)
+        H = np.zeros((3, self._m))
         H[:, 3 * obs.i:3 * obs.i + 3] = -np.eye(3)
+        if kind == "map":
+            dj = self._drones[self.ids[obs.j]]
+            z = obs.offset_m + (self._shift_until(dj, inf) - self._shift_until(dj, obs.t_snapshot_s)) - mine
+            H[:, 3 * obs.j:3 * obs.j + 3] = np.eye(3)
+        elif kind == "target":
+            z = obs.offset_m - mine
+        else:
+            z = obs.offset_m - mine[2:]
+            H = H[2:]
+            H[0, 3 * n + 2 * obs.i] = 1.0
+            H[0, 3 * n + 2 * obs.i + 1] = -1.0
         y = z - H @ self.x
-        S = H @ self.P @ H.T + np.eye(3) * c.observation_std_m ** 2
-        if float(np.linalg.norm(y)) > c.max_offset_m or float(y @ np.linalg.solve(S, y)) > _CHI2_3DOF_GATE:
-            self.n_refused += 1
-            log.debug("consensus: %s in %s's map at t=%.1f refused (%s m from the expected)", self.ids[obs.i],
-                      self.ids[obs.j], obs.t_s, np.round(y, 3))
+        std = {"map": c.observation_std_m, "target": c.targets.observation_std_m,
+               "height": c.height_observation_std_m}[kind]
+        S = H @ self.P @ H.T + np.eye(len(z)) * std ** 2
+        other = {"map": f"{self.ids[max(obs.j, 0)]}'s map", "target": "the survey's targets",
+                 "height": "its barometer"}[kind]
+        # the barometer is not gated on the filter's belief: its error is bounded, the map's z drift is not (a
+        # random walk only models it), and once refused a growing drift would be refused for good
+        gated = kind != "height" and float(y @ np.linalg.solve(S, y)) > _CHI2_GATE[len(z)]
+        if float(np.linalg.norm(y)) > c.max_offset_m or gated:
+            self._refused[kind] += 1
+            log.debug("consensus: %s in %s at t=%.1f refused (%s m from the expected)", self.ids[obs.i], other,
+                      obs.t_s, np.round(y, 3))
             return
         K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        self.P = (np.eye(3 * n) - K @ H) @ self.P
+        self.P = (np.eye(self._m) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
-        self.n_observations += 1
+        self._used[kind] += 1
         t_eff = obs.t_s + c.lag_s
         for d in self.ids:
             k = self._drones[d].index
@@ -250,10 +343,25 @@ class MapConsensus:
                 self._drones[d].shifts.append((t_eff, -e))
                 self.x[3 * k:3 * k + 3] = 0.0
         log.log(logging.INFO if float(np.linalg.norm(z)) > 0.1 else logging.DEBUG,
-                "consensus: %s seen in %s's map at t=%.1f (%d landmarks), offset %s m; frames shifted",
-                self.ids[obs.i], self.ids[obs.j], obs.t_s, obs.n_inliers, np.round(z, 2))
+                "consensus: %s seen in %s at t=%.1f (%d %s), offset %s m; frames shifted", self.ids[obs.i], other,
+                obs.t_s, obs.n_inliers, {"map": "landmarks", "target": "markers", "height": "reading"}[kind],
+                np.round(z, 2))
+
+    @property
+    def n_observations(self) -> int:
+        return self._used["map"]
+
+    @property
+    def n_refused(self) -> int:
+        return self._refused["map"]
+
+    @property
+    def n_target_observations(self) -> int:
+        return self._used["target"]
 
     def health(self) -> dict:
         """Observations used and refused, and each drone's total shift (for the run's metrics)."""
-        return {"observations": int(self.n_observations), "refused": int(self.n_refused),
+        return {"observations": int(self._used["map"]), "refused": int(self._refused["map"]),
+                "target_observations": int(self._used["target"]), "target_refused": int(self._refused["target"]),
+                "height_observations": int(self._used["height"]), "height_refused": int(self._refused["height"]),
                 "shift_m": {d: np.round(self._shift_until(self._drones[d], np.inf), 3).tolist() for d in self.ids}}

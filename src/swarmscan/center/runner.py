@@ -31,6 +31,8 @@ from swarmscan.center.store import FrameStore
 from swarmscan.drones.interface import Drone
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.geometry import Box3, CameraIntrinsics, Pose
+from swarmscan.geometry.targets import TargetSurvey
+from swarmscan.perception.targets import TargetLocator
 from swarmscan.perception.wall_distance import WallDistanceConfig, estimate_wall_distance
 from swarmscan.planning.mission import FACADE_YAW_DEG
 
@@ -365,7 +367,7 @@ class MissionRunner:
     def __init__(self, mission, drones: dict[str, Drone], localizers: dict[str, Localizer],
                  intrinsics: CameraIntrinsics, store: FrameStore | None, events: EventLog,
                  config: CenterConfig | None = None, online_map=None,
-                 on_stored: Callable[[CameraFrame], None] | None = None):
+                 on_stored: Callable[[CameraFrame], None] | None = None, targets: TargetSurvey | None = None):
         self.mission = mission
         self.config = config or CenterConfig()
         self.events = events
@@ -406,10 +408,12 @@ class MissionRunner:
         cannot take part: they need ``shift_frame``, ``locate_in`` and ``landmarks``)."""
         able = all(all(hasattr(localizers[p.id], a) for a in ("shift_frame", "locate_in", "landmarks"))
                    for p in mission.drones)
-        if self.config.consensus.enabled and len(mission.drones) > 1:
+        if self.config.consensus.enabled and (len(mission.drones) > 1 or targets is not None):
             if able:
+                locator = None if targets is None else TargetLocator(targets, intrinsics,
+                                                                     self.config.consensus.targets)
                 self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones},
-                                              self.config.consensus)
+                                              self.config.consensus, locator)
             else:
                 log.warning("consensus off: these localizers cannot shift their frames or search another's map")
         self.pilots = [DronePilot(self, drones[p.id], p, localizers[p.id], intrinsics) for p in mission.drones]

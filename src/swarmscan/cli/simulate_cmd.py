@@ -9,7 +9,7 @@ from pathlib import Path
 def add_flight_arguments(p) -> None:
     """Options shared by ``simulate`` and ``demo``."""
     p.add_argument("--scenario", default="small",
-                   help="preset name (small, paper, paper-sides, tello-300x200x50) or YAML file")
+                   help="preset name (small, paper, paper-sides, paper-targets, tello-300x200x50) or YAML file")
     p.add_argument("--out", help="run folder (default: runs/<scenario name>)")
     p.add_argument("--backend", default="auto", choices=["auto", "gl", "raycast"], help="renderer")
     p.add_argument("--realtime", action="store_true", help="run the simulated clock at wall-clock speed")
@@ -18,6 +18,9 @@ def add_flight_arguments(p) -> None:
     p.add_argument("--no-edge-detection", action="store_true", help="do not shorten paths at detected edges")
     p.add_argument("--consensus", choices=["on", "off"],
                    help="pull the drones' frames together where their maps meet (default: the center's default)")
+    p.add_argument("--targets", choices=["on", "off"], default="on",
+                   help="hand the center the survey of the scenario's targets, if it has any (off: fly the same "
+                        "world without it)")
     p.add_argument("--rough-margin-m", type=float, help="override the scenario's rough-bounds margin, metres")
     p.add_argument("--drones", type=int, help="override the scenario's number of drones")
 
@@ -65,7 +68,7 @@ def options_from_args(args):
     if args.consensus is not None:
         center = replace(center, consensus=replace(center.consensus, enabled=args.consensus == "on"))
     return SimulationOptions(backend=args.backend, mode="realtime" if args.realtime else "lockstep",
-                             speed_factor=args.speed_factor, center=center)
+                             speed_factor=args.speed_factor, center=center, use_targets=args.targets == "on")
 
 
 def run(args) -> int:

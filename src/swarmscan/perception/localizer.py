@@ -679,6 +679,14 @@ class DroneLocalizer:
         self.n_anchors += 1
         return shift
 
+    def barometric_z_m(self) -> float | None:
+        """The last frame's barometric height as a z in this localizer's frame (the barometer's offset found on
+        the ground at the start, moved with the frame's shifts): absolute to the barometer's slow drift, where the
+        map's z drifts without bound; None before the offset is known or without a height."""
+        if self._frame_height_m is None or self._height_offset0_m is None:
+            return None
+        return self._frame_height_m + self._height_offset0_m
+
     def shift_frame(self, delta_m: np.ndarray) -> None:
         """Translate this drone's whole frame by ``delta_m`` (3,): the filter's position, every landmark, the
         keyframe, bootstrap and start poses, the windows in progress and the barometer's offsets, so that

@@ -41,6 +41,9 @@ class SimulationOptions:
     """Voxel size of the online map, metres."""
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
     """Every drone's localizer (visual odometry, filters, the map's scale and heading fixes)."""
+    use_targets: bool = True
+    """Hand the center the survey of the world's targets, when it has any (False: the same world, the markers
+    in the images, but no survey: what the drones do without it)."""
 
 
 @dataclass
@@ -99,6 +102,7 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     its localizers receive that way); the plain one by default."""
     from swarmscan.perception.localizer import DroneLocalizer
     from swarmscan.perception.online_map import OnlineMap, OnlineMapConfig
+    from swarmscan.perception.targets import load_survey
     from swarmscan.planning.mission import save_mission
     from swarmscan.planning.plot import render_plan_png
     from swarmscan.sim.fleet import SimFleet
@@ -134,9 +138,14 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     def on_stored(frame) -> None:  # the simulator side writes the truth of each stored frame, apart
         truth_store.add(frame.drone_id, frame.seq, frame.t_s, fleet.truth.frame_pose(frame.drone_id, frame.seq))
 
+    survey = None
+    run.targets.unlink(missing_ok=True)
+    if world.targets and opts.use_targets:  # what the surveyor hands over, read back as a user's file would be
+        atomic_write_text(run.targets, json.dumps(world.target_survey().to_dict(), indent=1) + "\n")
+        survey = load_survey(run.targets)
     events = EventLog(run.events_log)
     runner = MissionRunner(mission, fleet.drones, localizers, cam, store, events, opts.center, online_map,
-                           on_stored=on_stored)
+                           on_stored=on_stored, targets=survey)
     try:
         result = asyncio.run(_fly(runner, fleet))
     finally:

@@ -542,7 +542,27 @@ def _gen_metal_tile(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
     return img * _grain(rng, h, w, 0.05)
 
 
+TARGET_MARGIN = 0.25
+"""White margin of a target's plate on each side, relative to the marker's side (ArUco needs a quiet zone)."""
+
+
+def _gen_target(spec: TextureSpec, rng: np.random.Generator) -> np.ndarray:
+    """A surveyed target's plate: an OpenCV ArUco marker (id = the spec's seed) on matt white, edge to edge."""
+    import cv2
+
+    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, str(spec.param("dictionary"))))
+    side = spec.width_px
+    marker_px = int(round(side / (1.0 + 2.0 * TARGET_MARGIN)))
+    marker = cv2.aruco.generateImageMarker(dictionary, int(spec.seed), marker_px, borderBits=1)
+    plate = np.full((spec.height_px, spec.width_px), 255, np.uint8)
+    o = (side - marker_px) // 2
+    plate[o:o + marker_px, o:o + marker_px] = marker
+    img = np.where(plate[..., None] > 127, 0.88, 0.06) * np.ones(3)
+    return img * _grain(rng, spec.height_px, spec.width_px, 0.02)
+
+
 _GENERATORS = {
+    "target": _gen_target,
     "facade": _gen_facade,
     "plaster_facade": _gen_facade,
     "roof": _gen_roof,

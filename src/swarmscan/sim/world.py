@@ -19,6 +19,7 @@ import numpy as np
 
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import Box3
+from swarmscan.geometry.targets import DEFAULT_DICTIONARY, TargetPlacement, TargetSurvey
 from swarmscan.sim import textures as tx
 
 log = logging.getLogger(__name__)
@@ -91,6 +92,13 @@ class WorldConfig:
     """Sun elevation above the horizon, degrees."""
     shadows: bool = True
     """Cast sun shadows (balconies, pilasters, neighbours): static, so they are real, stable image features."""
+    targets: list = field(default_factory=list)
+    """Surveyed targets fixed to the building: mappings ``{id, center_m, facing, size_m}`` (see
+    :class:`swarmscan.geometry.targets.TargetPlacement`; ``center_m`` on the plate's face, which should stand a
+    little proud of the wall). None by default: the paper's building has none."""
+    target_survey_std_m: float = 0.01
+    """How precisely the targets' corners were measured, each coordinate, metres: the survey handed to the center
+    carries this noise (a total station gives ~1 cm)."""
 
     def __post_init__(self) -> None:
         self.size_m = tuple(float(v) for v in self.size_m)  # type: ignore[assignment]
@@ -126,6 +134,16 @@ class WorldConfig:
             raise ConfigError(f"max_texture_px {self.max_texture_px} must be in [64, 16384]")
         if self.neighbour_count < 0 or self.roof_units < 0:
             raise ConfigError("neighbour_count and roof_units must not be negative")
+        if not (np.isfinite(self.target_survey_std_m) and self.target_survey_std_m >= 0):
+            raise ConfigError(f"world target_survey_std_m={self.target_survey_std_m} must be >= 0")
+        ids = [t.id for t in self.target_placements()]
+        if len(set(ids)) != len(ids):
+            raise ConfigError(f"world targets: marker ids must differ, got {ids}")
+
+    def target_placements(self) -> list[TargetPlacement]:
+        if not isinstance(self.targets, list | tuple):
+            raise ConfigError(f"world targets must be a list of {{id, center_m, facing, size_m}}, got {self.targets!r}")
+        return [t if isinstance(t, TargetPlacement) else TargetPlacement.from_dict(t) for t in self.targets]
 
     @staticmethod
     def from_dict(d: dict | None) -> WorldConfig:
@@ -192,6 +210,8 @@ class World:
     """Bounds of the real building including protrusions, balconies, parapet and roof units."""
     sun_dir_world: np.ndarray
     """(3,) unit vector pointing TO the sun."""
+    targets: list[TargetPlacement] = field(default_factory=list)
+    """The surveyed targets fixed to the building (their true places)."""
     _images: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def texture_image(self, key: str, keep: bool = True) -> np.ndarray:
@@ -215,6 +235,14 @@ class World:
         for k in self.texture_specs:
             self.texture_image(k, keep=keep)
         log.info("world textures ready: %d images in %.2f s", len(self.texture_specs), time.perf_counter() - t0)
+
+    def target_survey(self) -> TargetSurvey:
+        """The targets' corners as a surveyor would hand them over: the true ones plus the measurement noise of
+        ``config.target_survey_std_m`` (drawn from the world's seed)."""
+        rng = np.random.default_rng([self.config.seed, 9173])
+        std = self.config.target_survey_std_m
+        return TargetSurvey({t.id: t.corners_m() + std * rng.standard_normal((4, 3)) for t in self.targets},
+                            DEFAULT_DICTIONARY)
 
     def building_parts(self) -> list[WorldPart]:
         return [p for p in self.parts if p.is_building]
@@ -517,8 +545,16 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
     corners, _, n = _face_quad(gmin, gmax + (0, 0, 0), "+z")
     b.quad("ground", corners, [(0, 0), (1, 0), (1, 1), (0, 1)], n, gkey, False)
 
+    targets = cfg.target_placements()
+    for t in targets:
+        plate = 1.0 + 2.0 * tx.TARGET_MARGIN
+        px = int(round(192 * plate))  # 32 texels per cell of the 6 (4 x 4 and its black border)
+        key = b.spec(f"target:{t.id}", tx.TextureSpec("target", px, px, (t.size_m * plate,) * 2, int(t.id), False,
+                                                      tx.make_params(dictionary=DEFAULT_DICTIONARY)))
+        b.quad(f"target/{t.id}", t.corners_m(plate), [(0, 0), (1, 0), (1, 1), (0, 1)], t.normal, key, False)
+
     az, el = np.radians(cfg.sun_azimuth_deg), np.radians(cfg.sun_elevation_deg)
     sun = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     log.debug("world: %d parts, %d textures, building box %s..%s", len(b.parts), len(b.specs),
               building_box.min, building_box.max)
-    return World(cfg, b.parts, b.specs, building_box, sun)
+    return World(cfg, b.parts, b.specs, building_box, sun, targets)

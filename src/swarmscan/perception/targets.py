@@ -1,0 +1,185 @@
+"""A camera's pose in the world from the surveyed targets in its image (OpenCV ArUco + planar PnP).
+
+Where a target is in view, its four measured corners give the camera's pose in the world frame itself: absolute,
+unlike everything else a drone senses. Rendered at D = 5 m (0.8 m markers, 640 x 480, HFOV 90 deg), one marker gave
+the camera's centre to 2-6 cm.
+
+Only frames in which the drone's own estimate puts a target in view, facing the camera, are searched: the detector
+costs 10-25 ms a frame here, and no marker of the survey's dictionary is then taken for one of the survey's.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from swarmscan.errors import ConfigError
+from swarmscan.geometry import CameraIntrinsics, Pose
+from swarmscan.geometry.targets import TargetSurvey
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """How targets are searched and which poses they give are trusted."""
+
+    every_s: float = 1.0
+    """A drone looks for targets at most this often (at keyframes), seconds: consecutive views of one target
+    give nearly the same error, so more would only look like more information."""
+    min_markers: int = 2
+    """Markers a pose must rest on. One 0.8 m marker at 5 m leaves its tilt loose (rendered, random views:
+    camera centres 0.2-0.9 m off with sub-pixel fits); two 2.4 m apart gave 1-4 cm."""
+    min_side_px: float = 20.0
+    """A marker smaller than this in the image is not used (its corners are too close), pixels."""
+    max_rms_px: float = 1.5
+    """The pose must reproject the corners within this, pixels."""
+    min_ambiguity_ratio: float = 3.0
+    """A plane seen nearly head-on has two poses that fit; the second's reprojection error must be this many
+    times the first's (else the pose is not used)."""
+    observation_std_m: float = 0.05
+    """Error of the camera centre so found, per axis, metres (rendered: 2-6 cm at 5 m)."""
+    view_margin_px: float = 40.0
+    """A target counts as in view when its projected centre is this far inside the image or closer, pixels."""
+
+    def __post_init__(self) -> None:
+        for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"targets.{name} must be > 0, got {getattr(self, name)}")
+        if self.min_markers < 1:
+            raise ConfigError(f"targets.min_markers must be >= 1, got {self.min_markers}")
+        if self.min_ambiguity_ratio < 1:
+            raise ConfigError(f"targets.min_ambiguity_ratio must be >= 1, got {self.min_ambiguity_ratio}")
+
+
+@dataclass(frozen=True)
+class TargetFix:
+    """A camera pose solved on targets."""
+
+    T_world_cam: Pose
+    ids: tuple[int, ...]
+    rms_px: float
+
+
+def load_survey(path: str | Path) -> TargetSurvey:
+    """The survey file (``{"dictionary", "targets": [{"id", "corners_m"}]}``), or a ConfigError saying what is wrong."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"target survey {path} not found: give the file of the targets' measured corners") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"target survey {path} is not JSON ({exc}): write it as the run folder's targets.json "
+                          "is written") from None
+    return TargetSurvey.from_dict(d)
+
+
+class TargetLocator:
+    """Finds the survey's targets in an image and solves the camera's pose on them."""
+
+    def __init__(self, survey: TargetSurvey, intrinsics: CameraIntrinsics, config: TargetConfig | None = None):
+        import cv2
+
+        self.survey = survey
+        self.intrinsics = intrinsics
+        self.config = config or TargetConfig()
+        name = survey.dictionary
+        if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
+            raise ConfigError(f"target survey: unknown ArUco dictionary {name!r} (e.g. DICT_4X4_50)")
+        self._dictionary = getattr(cv2.aruco, name)
+        self._ids = sorted(survey.corners_m)
+        self._corners = {i: np.asarray(survey.corners_m[i], float) for i in self._ids}
+        self._centres = np.array([self._corners[i].mean(axis=0) for i in self._ids]).reshape(-1, 3)
+        normals = []
+        for i in self._ids:
+            c = self._corners[i]
+            n = np.cross(c[1] - c[0], c[3] - c[0])  # right x down = into the plate; the front is its opposite
+            normals.append(-n / np.linalg.norm(n))
+        self._normals = np.array(normals).reshape(-1, 3)
+
+    def in_view(self, T_world_cam: Pose) -> list[int]:
+        """The targets the pose ``T_world_cam`` should see, facing it (the estimate decides what to search)."""
+        if not self._ids:
+            return []
+        K = self.intrinsics
+        p = T_world_cam.inverse().apply(self._centres)
+        to_cam = T_world_cam.t - self._centres
+        facing = np.einsum("ij,ij->i", to_cam, self._normals) > 0.3 * np.linalg.norm(to_cam, axis=1)
+        z = np.maximum(p[:, 2], 1e-6)
+        u = K.fx * p[:, 0] / z + K.cx
+        v = K.fy * p[:, 1] / z + K.cy
+        m = self.config.view_margin_px
+        ok = facing & (p[:, 2] > 0.5) & (u > -m) & (u < K.width + m) & (v > -m) & (v < K.height + m)
+        return [self._ids[k] for k in np.flatnonzero(ok)]
+
+    def locate(self, gray: np.ndarray, T_world_cam_guess: Pose) -> TargetFix | None:
+        """The camera's pose from the targets in ``gray``, or None (none in view, none found, or not trusted)."""
+        import cv2
+
+        expected = self.in_view(T_world_cam_guess)
+        if not expected:
+            return None
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(self._dictionary), params)
+        corners, ids, _ = detector.detectMarkers(gray)
+        if ids is None:
+            return None
+        c = self.config
+        obj, img, used = [], [], []
+        for px, i in zip(corners, ids.ravel(), strict=True):
+            i = int(i)
+            px = px.reshape(4, 2).astype(np.float64)
+            side = np.linalg.norm(np.diff(np.vstack([px, px[:1]]), axis=0), axis=1).min()
+            if i not in expected or side < c.min_side_px:
+                continue
+            obj.append(self._corners[i])
+            img.append(px)
+            used.append(i)
+        if len(used) < c.min_markers:
+            return None
+        return self._solve(np.vstack(obj), np.vstack(img), tuple(used))
+
+    def _solve(self, obj_world: np.ndarray, img_px: np.ndarray, ids: tuple[int, ...]) -> TargetFix | None:
+        import cv2
+
+        c = self.config
+        K, dist = self.intrinsics.K, self.intrinsics.dist_coeffs
+        # IPPE wants the plane's own coordinates (it failed on a roof plane 30 m up in world coordinates)
+        origin = obj_world.mean(axis=0)
+        _, _, Vt = np.linalg.svd(obj_world - origin)
+        R_world_plane = Vt.T if np.linalg.det(Vt.T) > 0 else Vt.T * np.array([1.0, 1.0, -1.0])
+        local = (obj_world - origin) @ R_world_plane
+        if np.abs(local[:, 2]).max() > 0.02:
+            return None  # targets on different planes in one view: not handled (rare; IPPE needs one plane)
+        local[:, 2] = 0.0
+        # candidates: both poses that fit a plane (IPPE) and the general solver's, each refined on every corner
+        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(local, img_px, K, dist, flags=cv2.SOLVEPNP_IPPE)
+        starts = list(zip(rvecs, tvecs, strict=True))[:n]
+        ok, rv, tv = cv2.solvePnP(local, img_px, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+        if ok:
+            starts.append((rv, tv))
+        sols = []
+        for rv, tv in starts:
+            rv, tv = cv2.solvePnPRefineLM(local, img_px, K, dist, rv.copy(), tv.copy())
+            proj, _ = cv2.projectPoints(local, rv, tv, K, dist)
+            rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img_px) ** 2, axis=1))))
+            centre = -cv2.Rodrigues(rv)[0].T @ tv.ravel()
+            sols.append((rms, rv, tv, centre))
+        if not sols:
+            return None
+        sols.sort(key=lambda s: s[0])
+        rms, rv, tv, centre = sols[0]
+        rivals = [s[0] for s in sols[1:] if np.linalg.norm(s[3] - centre) > 0.1]
+        if rms > c.max_rms_px or (rivals and rivals[0] < c.min_ambiguity_ratio * max(rms, 0.05)):
+            log.debug("targets %s: pose not trusted (rms %.2f px, another pose %.2f px)", ids, rms,
+                      rivals[0] if rivals else np.nan)
+            return None
+        R_cam_plane = cv2.Rodrigues(rv)[0]
+        T_cam_plane = Pose(R_cam_plane, tv.ravel())
+        T_world_plane = Pose(R_world_plane, origin)
+        return TargetFix(T_world_plane @ T_cam_plane.inverse(), ids, rms)

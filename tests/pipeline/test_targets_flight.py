@@ -1,0 +1,58 @@
+"""Surveyed targets in a closed-loop flight: the drone's hand-placement error, which nothing on board observes, is
+gone after its first sighting of a target pair (``small``, one drone badly placed, the first 20 s of its flight:
+seen at 4 s, errors 2-5 cm the next 4 s, where without the survey they stay 0.5 m)."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from swarmscan.center.runner import CenterConfig
+from swarmscan.pipeline.simulate import SimulationOptions, run_simulation
+from swarmscan.sim.scenario import Scenario
+
+_SCENARIO = {
+    "extends": "small", "name": "small-targets",
+    "world": {"targets": [{"id": 0, "center_m": [1.2, -0.02, 1.4], "facing": "-y", "size_m": 0.6},
+                          {"id": 1, "center_m": [3.6, -0.02, 1.4], "facing": "-y", "size_m": 0.6}]},
+    "mission": {"n_drones": 1},
+    "placement": {"position_std_m": 0.6},
+}
+
+
+def _mean_error(out, t0_s, t1_s):
+    est = np.loadtxt(out / "trajectories" / "d0.est.tum")
+    gt = np.loadtxt(out / "trajectories" / "d0.gt.tum")
+    k = np.searchsorted(gt[:, 0], est[:, 0]).clip(0, len(gt) - 1)
+    err = np.linalg.norm(est[:, 1:4] - gt[k, 1:4], axis=1)
+    sel = (est[:, 0] >= t0_s) & (est[:, 0] <= t1_s)
+    return float(err[sel].mean())
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    scenario = Scenario.from_dict(_SCENARIO)
+    opts = SimulationOptions(center=replace(CenterConfig(), max_mission_s=20.0))
+    runs = {}
+    for use in (True, False):
+        out = tmp_path_factory.mktemp(f"targets_{'on' if use else 'off'}")
+        run_simulation(scenario, out, replace(opts, use_targets=use))
+        runs[use] = out
+    return runs
+
+
+def test_the_placement_error_is_gone_after_the_first_sighting(flights):
+    on, off = flights[True], flights[False]
+    cons = json.loads((on / "metrics.json").read_text())["consensus"]
+    assert cons["target_observations"] >= 3
+    assert _mean_error(off, 5.0, 9.0) > 0.3  # the placement (0.5 m here) stays without the survey
+    # seen from t = 4 s; the drift along the first row afterwards (its bootstrap scale) is the localizer's
+    assert _mean_error(on, 5.0, 9.0) < 0.08
+
+
+def test_the_center_is_handed_the_survey_and_nothing_else(flights):
+    survey = json.loads((flights[True] / "targets.json").read_text())
+    assert sorted(t["id"] for t in survey["targets"]) == [0, 1]
+    assert set(survey) == {"dictionary", "targets"} and set(survey["targets"][0]) == {"id", "corners_m"}
+    assert not (flights[False] / "targets.json").exists()
