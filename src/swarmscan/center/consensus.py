@@ -322,9 +322,10 @@ class MapConsensus:
         S = H @ self.P @ H.T + np.eye(len(z)) * std ** 2
         other = {"map": f"{self.ids[max(obs.j, 0)]}'s map", "target": "the survey's targets",
                  "height": "its barometer"}[kind]
-        # the barometer is not gated on the filter's belief: its error is bounded, the map's z drift is not (a
-        # random walk only models it), and once refused a growing drift would be refused for good
-        gated = kind != "height" and float(y @ np.linalg.solve(S, y)) > _CHI2_GATE[len(z)]
+        # Absolute references are not gated on the filter's belief: their errors are bounded (the targets' own
+        # checks refuse a doubtful pose), the frame's drift is not — a random walk only models it, and on a first
+        # row it ran 0.9 m in 15 s (the bootstrap's scale): once refused, a growing drift would be refused for good.
+        gated = kind == "map" and float(y @ np.linalg.solve(S, y)) > _CHI2_GATE[len(z)]
         if float(np.linalg.norm(y)) > c.max_offset_m or gated:
             self._refused[kind] += 1
             log.debug("consensus: %s in %s at t=%.1f refused (%s m from the expected)", self.ids[obs.i], other,

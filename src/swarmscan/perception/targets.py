@@ -1,8 +1,11 @@
 """A camera's pose in the world from the surveyed targets in its image (OpenCV ArUco + planar PnP).
 
 Where a target is in view, its four measured corners give the camera's pose in the world frame itself: absolute,
-unlike everything else a drone senses. Rendered at D = 5 m (0.8 m markers, 640 x 480, HFOV 90 deg), one marker gave
-the camera's centre to 2-6 cm.
+unlike everything else a drone senses. Rendered near the ``paper-targets`` pairs (`bench/bench_targets.py`: 0.8 m
+markers 2.4 m apart seen from ~5 m, 640 x 480, HFOV 90 deg, the survey's 1 cm noise), a pair with the drone's own
+tilt as a prior gave the camera's centre to a median of 1-3.5 cm per axis (90th percentile <= 6.4 cm, max 8 cm);
+the markers alone 2-8 cm (the height across a side-by-side pair is the loose one, p90 up to 17.5 cm); one marker
+alone 10 cm along the facade and up to 0.9 m (its tilt is loose), hence ``min_markers`` = 2.
 
 Only frames in which the drone's own estimate puts a target in view, facing the camera, are searched: the detector
 costs 10-25 ms a frame here, and no marker of the survey's dictionary is then taken for one of the survey's.
@@ -32,8 +35,8 @@ class TargetConfig:
     """A drone looks for targets at most this often (at keyframes), seconds: consecutive views of one target
     give nearly the same error, so more would only look like more information."""
     min_markers: int = 2
-    """Markers a pose must rest on. One 0.8 m marker at 5 m leaves its tilt loose (rendered, random views:
-    camera centres 0.2-0.9 m off with sub-pixel fits); two 2.4 m apart gave 1-4 cm."""
+    """Markers a pose must rest on. One 0.8 m marker at 5 m leaves its tilt loose (rendered views: camera centres up
+    to 0.9 m off with sub-pixel fits); two 2.4 m apart gave a few centimetres (see the module docstring)."""
     min_side_px: float = 20.0
     """A marker smaller than this in the image is not used (its corners are too close), pixels."""
     max_rms_px: float = 1.5
@@ -42,11 +45,16 @@ class TargetConfig:
     """A plane seen nearly head-on has two poses that fit; the second's reprojection error must be this many
     times the first's (else the pose is not used)."""
     observation_std_m: float = 0.05
-    """Error of the camera centre so found, per axis, metres (rendered: 2-6 cm at 5 m)."""
+    """Error of the camera centre so found, per axis, metres (rendered: a median of 1-3.5 cm, p90 up to 6.4 cm)."""
+    tilt_prior_deg: float = 0.5
+    """The drone's own roll and pitch (its IMU's) weigh in on the pose with this spread, degrees (0: the markers
+    alone); `bench/bench_targets.py` compares."""
     view_margin_px: float = 40.0
     """A target counts as in view when its projected centre is this far inside the image or closer, pixels."""
 
     def __post_init__(self) -> None:
+        if not self.tilt_prior_deg >= 0:
+            raise ConfigError(f"targets.tilt_prior_deg must be >= 0, got {self.tilt_prior_deg}")
         for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"targets.{name} must be > 0, got {getattr(self, name)}")
@@ -142,9 +150,10 @@ class TargetLocator:
             used.append(i)
         if len(used) < c.min_markers:
             return None
-        return self._solve(np.vstack(obj), np.vstack(img), tuple(used))
+        return self._solve(np.vstack(obj), np.vstack(img), tuple(used), T_world_cam_guess)
 
-    def _solve(self, obj_world: np.ndarray, img_px: np.ndarray, ids: tuple[int, ...]) -> TargetFix | None:
+    def _solve(self, obj_world: np.ndarray, img_px: np.ndarray, ids: tuple[int, ...],
+               T_world_cam_guess: Pose) -> TargetFix | None:
         import cv2
 
         c = self.config
@@ -179,7 +188,30 @@ class TargetLocator:
             log.debug("targets %s: pose not trusted (rms %.2f px, another pose %.2f px)", ids, rms,
                       rivals[0] if rivals else np.nan)
             return None
+        if c.tilt_prior_deg > 0:
+            rv, tv = self._with_tilt_prior(local, img_px, rv, tv, R_world_plane, T_world_cam_guess.R)
         R_cam_plane = cv2.Rodrigues(rv)[0]
         T_cam_plane = Pose(R_cam_plane, tv.ravel())
         T_world_plane = Pose(R_world_plane, origin)
         return TargetFix(T_world_plane @ T_cam_plane.inverse(), ids, rms)
+
+    def _with_tilt_prior(self, local, img_px, rv, tv, R_world_plane, R_world_cam_guess):
+        """The pose refined with the drone's own tilt as a prior: a pair side by side leaves the rotation about
+        the line joining them loose, and with it the camera's centre across that line (the height on a facade);
+        the IMU's roll and pitch are good to a few tenths of a degree."""
+        import cv2
+        from scipy.optimize import least_squares
+
+        K, dist = self.intrinsics.K, self.intrinsics.dist_coeffs
+        down_cam_guess = R_world_cam_guess.T @ np.array([0.0, 0.0, -1.0])
+        down_plane = R_world_plane.T @ np.array([0.0, 0.0, -1.0])
+        sigma_px, sigma_rad = 0.5, np.radians(self.config.tilt_prior_deg)
+
+        def residuals(p):
+            proj, _ = cv2.projectPoints(local, p[:3], p[3:], K, dist)
+            down_cam = cv2.Rodrigues(p[:3])[0] @ down_plane
+            return np.concatenate([(proj.reshape(-1, 2) - img_px).ravel() / sigma_px,
+                                   (down_cam - down_cam_guess) / sigma_rad])
+
+        p = least_squares(residuals, np.concatenate([rv.ravel(), tv.ravel()]), method="lm").x
+        return p[:3].reshape(3, 1), p[3:].reshape(3, 1)
