@@ -97,7 +97,10 @@ class ConsensusConfig:
     their shared strip from either side)."""
     height_reference: bool = False
     """Observe each frame's vertical error against the barometer's height since the start (the map's z drifts
-    without bound, over the roof by up to 1 m; the barometer's only by its slow drift), every ``height_every_s``."""
+    without bound, over the roof by up to 1.3 m; the barometer's only by its slow drift), every ``height_every_s``.
+    Off: flown on the paper scenario's seeds 42, 3, 11 (with ``height_drift_m_per_sqrt_s`` = 0.04) it bounded the
+    one drifting drone (seed 11's d0: mean |z error| 0.70 -> 0.19 m) but the barometer's own drift cost the others
+    up to 0.09 m of it; mean MAE 0.628 -> 0.563 m, all of it seed 11's (README)."""
     height_every_s: float = 10.0
     """How often each drone's height is compared with its barometer, seconds."""
     baro_drift_std_m: float = 0.15
