@@ -69,8 +69,11 @@ class TargetFix:
     """A camera pose solved on targets."""
 
     T_world_cam: Pose
+    """The camera's pose in the world frame itself."""
     ids: tuple[int, ...]
+    """The markers it rests on."""
     rms_px: float
+    """Reprojection error of their corners, pixels."""
 
 
 def load_survey(path: str | Path) -> TargetSurvey:
