@@ -56,7 +56,8 @@ def test_one_marker_alone_is_not_trusted_and_nothing_is_searched_out_of_view(tar
     gray = _gray(renderer, T, scn.camera)
     assert TargetLocator(world.target_survey(), scn.camera).locate(gray, T) is None
     one = TargetLocator(world.target_survey(), scn.camera, TargetConfig(min_markers=1))
-    assert one.locate(gray, T) is not None and one.locate(gray, T).ids == (5,)
+    fix = one.locate(gray, T)
+    assert fix is not None and fix.ids == (5,)
     away = Pose.from_yaw_pitch(np.array([8.4, -4.0, 1.5]), np.radians(-90.0), 0.0)  # the estimate looks away
     assert one.in_view(away) == [] and one.locate(gray, away) is None
 

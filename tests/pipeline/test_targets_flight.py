@@ -1,6 +1,6 @@
 """Surveyed targets in a closed-loop flight: the drone's hand-placement error, which nothing on board observes, is
 gone after its first sighting of a target pair (``small``, one drone badly placed, the first 20 s of its flight:
-seen at 4 s, errors 2-5 cm the next 4 s, where without the survey they stay 0.5 m)."""
+seen at 4 s; under 8 cm from 5 to 9 s, where without the survey they stay near the placement's 0.5 m)."""
 
 import json
 from dataclasses import replace

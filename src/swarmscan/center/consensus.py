@@ -218,8 +218,7 @@ class MapConsensus:
             with self._lock:
                 dr.snapshots = [*dr.snapshots[-2:], _Snapshot(t_s, store)]
             dr.last_snapshot_s = t_s
-        if c.height_reference and t_s - dr.last_height_s >= c.height_every_s and estimate is not None \
-                and getattr(estimate, "T_world_cam", None) is not None:
+        if c.height_reference and t_s - dr.last_height_s >= c.height_every_s:
             z_baro = getattr(loc, "barometric_z_m", lambda: None)()
             if z_baro is not None:
                 dr.last_height_s = t_s
@@ -323,8 +322,8 @@ class MapConsensus:
         std = {"map": c.observation_std_m, "target": c.targets.observation_std_m,
                "height": c.height_observation_std_m}[kind]
         S = H @ self.P @ H.T + np.eye(len(z)) * std ** 2
-        other = {"map": f"{self.ids[max(obs.j, 0)]}'s map", "target": "the survey's targets",
-                 "height": "its barometer"}[kind]
+        other = f"{self.ids[obs.j]}'s map" if kind == "map" else ("the survey's targets" if kind == "target"
+                                                                   else "its barometer")
         # Absolute references are not gated on the filter's belief: their errors are bounded (the targets' own
         # checks refuse a doubtful pose), the frame's drift is not — a random walk only models it, and on a first
         # row it ran 0.9 m in 15 s (the bootstrap's scale): once refused, a growing drift would be refused for good.
