@@ -13,7 +13,7 @@ from swarmscan.center.consensus import ConsensusConfig, MapConsensus
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import Pose
 from swarmscan.perception.landmarks import LandmarkStore
-from swarmscan.perception.targets import TargetFix
+from swarmscan.perception.targets import MapScaleMeasurement, TargetConfig, TargetFix
 
 _LANDMARK_TRUE = np.array([10.0, 0.0, 5.0])
 
@@ -62,8 +62,29 @@ class FakeTargets:
         return None
 
 
-def _fly(errors, order_by_tick, config=None, t_end_s=20.0, targets=False):
-    locs = {f"d{k}": FakeLocalizer([5.0 * k, -5.0, 3.0], e) for k, e in enumerate(errors)}
+    def map_scale(self, fix, T_map, points, px):
+        return MapScaleMeasurement(1.04, 0.01, len(points))
+
+
+class ScaledFakeLocalizer(FakeLocalizer):
+    """One whose map's scale the targets can measure: it records what it is told."""
+
+    def __init__(self, p_true, e):
+        super().__init__(p_true, e)
+        self.scales = []
+
+    def observe_map_scale(self, ratio, rel_std, pivot):
+        self.scales.append((ratio, rel_std, np.asarray(pivot).copy()))
+        return ratio
+
+    def estimate(self, t_s):
+        est = super().estimate(t_s)
+        est.visible_points_world, est.visible_points_px = np.zeros((20, 3)), np.zeros((20, 2))
+        return est
+
+
+def _fly(errors, order_by_tick, config=None, t_end_s=20.0, targets=False, localizer=FakeLocalizer):
+    locs = {f"d{k}": localizer([5.0 * k, -5.0, 3.0], e) for k, e in enumerate(errors)}
     cons = MapConsensus(locs, config or ConsensusConfig(enabled=True, skip_first_s=0.0),
                         FakeTargets(locs) if targets else None)
     applied_at = []
@@ -120,6 +141,19 @@ def test_one_drone_alone_is_corrected_by_the_targets():
     locs, cons, _ = _fly([e0], lambda k, ids: ids, targets=True)
     assert cons.n_observations == 0 and cons.n_target_observations > 0
     assert np.linalg.norm(locs["d0"].e) < 0.03
+
+
+def test_a_sighting_also_tells_the_drone_its_maps_scale_about_its_camera():
+    e0 = np.array([0.4, 0.2, -0.1])
+    on = ConsensusConfig(enabled=True, skip_first_s=0.0, targets=TargetConfig(observe_map_scale=True))
+    locs, cons, _ = _fly([e0], lambda k, ids: ids, on, targets=True, localizer=ScaledFakeLocalizer)
+    told = locs["d0"].scales
+    assert len(told) >= cons.n_target_observations > 0  # the last sightings may still wait in the queue
+    assert cons.health()["target_scale_fixes"] == len(told)
+    assert told[0][:2] == (1.04, 0.01) and np.allclose(told[0][2], [0.0, -5.0, 3.0] + e0)  # its estimate then
+    off = ConsensusConfig(enabled=True, skip_first_s=0.0, targets=TargetConfig(observe_map_scale=False))
+    locs, cons, _ = _fly([e0], lambda k, ids: ids, off, targets=True, localizer=ScaledFakeLocalizer)
+    assert cons.n_target_observations > 0 and locs["d0"].scales == []
 
 
 @pytest.mark.parametrize("baro_drift_m", [0.0, 0.12])

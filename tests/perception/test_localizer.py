@@ -216,6 +216,32 @@ def test_landmarks_all_triangulated_since_the_gimbal_turned_are_a_new_piece_of_m
         assert loc.flow_filter.n_new_maps == expected
 
 
+
+def test_a_measured_map_scale_rescales_the_piece_of_map_being_tracked_about_the_camera():
+    """A scale measured from outside (surveyed targets in view) rescales the current piece of map about the camera
+    (the pose stays put), even when the filter believes its map right; the older piece stays, an implausible
+    measurement is not taken."""
+    from swarmscan.geometry import Pose
+
+    loc = _bare_localizer()
+    pts = np.array([[5.0, 5.0, 2.0], [6.0, 5.0, 3.0], [7.0, 5.0, 2.0]])
+    for k, t in enumerate((1.0, 2.0, 30.0)):
+        loc.landmarks.add(pts[k:k + 1], np.zeros((1, 3), np.uint8), np.zeros((1, 15, 15), np.uint8),
+                          Pose.identity(), t)
+    loc._check_new_map(np.array([1.0, 2.0]), 2.5)  # PnP on the first two
+    loc._check_new_map(np.array([30.0]), 30.5)  # it resumes after a gap on the third: a new piece (5 % prior)
+    pivot = np.array([6.0, 0.0, 2.0])
+    assert loc.observe_map_scale(1.3, 0.01, pivot) is None
+    b = loc.observe_map_scale(1.05, 0.01, pivot)
+    assert b is not None and 1.045 < b < 1.05  # weighed: the measurement's 1 % against the new piece's 5 %
+    assert np.allclose(loc.landmarks.xyz[:2], pts[:2])  # the older piece
+    assert np.allclose(loc.landmarks.xyz[2], pivot + b * (pts[2] - pivot))
+    assert abs(loc.flow_filter.map_scale_error) < 1e-9  # booked: the filter believes the map right again
+    loc.flow_filter.P[1, 1] = 0.005 ** 2  # now sure of it to 0.5 %: a 5 % measurement is 4.5 sigma off
+    b2 = loc.observe_map_scale(1.05, 0.01, pivot)
+    assert b2 is not None and 1.005 < b2 < 1.015  # not gated out, weighed
+
+
 @pytest.fixture(scope="module")
 def tall_facade():
     """The ``small`` scenario's textures on a 30 x 10 x 16 m building: room for a 20 m row and a 9 m climb."""

@@ -73,3 +73,46 @@ def test_bad_surveys_are_one_line_errors(tmp_path, target_world):
         load_survey(tmp_path / "bad.json")
     with pytest.raises(ConfigError):
         TargetConfig(min_markers=0)
+
+
+def test_a_fix_measures_the_scale_of_the_map_around_the_plates(target_world):
+    """Landmarks at FAST corners of a rendered view (true positions from the depth pass) put in a map 6 % too
+    large and 0.4 m off: the fix's plane gives the map's scale back, whatever its offset."""
+    import cv2
+
+    scn, world, renderer = target_world
+    K = scn.camera
+    T = Pose.from_yaw_pitch(np.array([2.4, -4.0, 1.5]), np.radians(90.0), 0.0)
+    res = renderer.render(T, K)
+    gray = _gray(renderer, T, K)
+    loc = TargetLocator(world.target_survey(), K)
+    fix = loc.locate(gray, T)
+    assert fix is not None
+    kp = cv2.FastFeatureDetector_create(30).detect(gray)
+    px = np.array([k.pt for k in kp])
+    depth = res.depth_m[px[:, 1].astype(int), px[:, 0].astype(int)]
+    px, depth = px[np.isfinite(depth)], depth[np.isfinite(depth)]
+    true_world = T.apply(K.unproject(px, depth))
+    pivot, offset = np.array([0.0, -5.0, 0.0]), np.array([0.3, -0.2, 0.25])
+    map_pts = pivot + 1.06 * (true_world - pivot) + offset
+    T_map = Pose(T.R, pivot + 1.06 * (T.t - pivot) + offset)
+    m = loc.map_scale(fix, T_map, map_pts, px)
+    assert m is not None and m.n_points >= 12, m
+    assert abs(m.ratio * 1.06 - 1.0) < 0.01
+    exact = loc.map_scale(fix, T, true_world, px)
+    assert exact is not None and abs(exact.ratio - 1.0) < 0.01
+    assert loc.map_scale(fix, T_map, map_pts[:5], px[:5]) is None  # too few landmarks
+
+
+def test_a_survey_a_few_centimetres_off_the_plane_is_still_solved_two_surfaces_are_not(target_world):
+    """A 1 cm survey leaves a pair's corners up to ~3 cm off their common plane (seed 42's d2 pair: 2.1 cm, refused
+    for the whole flight by a 2 cm limit); corners on no common plane are not solved together."""
+    scn, world, renderer = target_world
+    T = Pose.from_yaw_pitch(np.array([2.4, -4.0, 1.5]), np.radians(90.0), 0.0)
+    gray = _gray(renderer, T, scn.camera)
+    corners = {i: np.array(c, float) for i, c in world.target_survey().corners_m.items()}
+    corners[1][2, 1] -= 0.025  # one corner measured 2.5 cm proud of the wall
+    fix = TargetLocator(TargetSurvey(corners), scn.camera).locate(gray, T)
+    assert fix is not None and np.linalg.norm(fix.T_world_cam.t - T.t) < 0.06
+    corners[1][:2, 1] -= 0.3  # its top edge on another surface: no one plane through the pair
+    assert TargetLocator(TargetSurvey(corners), scn.camera).locate(gray, T) is None

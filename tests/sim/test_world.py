@@ -24,6 +24,16 @@ def test_config_round_trip_and_validation():
         WorldConfig(window_width_m=3.0, window_spacing_m=2.0)
 
 
+def test_target_ids_must_be_in_the_markers_dictionary():
+    plate = {"id": 60, "center_m": [3.0, -0.02, 1.5], "facing": "-y", "size_m": 0.6}
+    with pytest.raises(ConfigError, match="DICT_4X4_250"):
+        WorldConfig(targets=[plate])  # DICT_4X4_50 holds ids 0-49
+    cfg = WorldConfig(targets=[plate], target_dictionary="DICT_4X4_250")
+    assert build_world(cfg).target_survey().dictionary == "DICT_4X4_250"
+    with pytest.raises(ConfigError, match="not an OpenCV ArUco dictionary"):
+        WorldConfig(target_dictionary="DICT_NOPE")
+
+
 def test_building_box_includes_protrusions_and_parapet():
     plain = build_world(WorldConfig(pilasters=False, balconies=False, parapet_height_m=0, roof_units=0,
                                     neighbours=False))

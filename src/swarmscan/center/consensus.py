@@ -158,6 +158,7 @@ class _Drone:
     first_frame_s: float | None = None
     last_obs_s: dict[str, float] = field(default_factory=dict)
     last_target_s: float = -np.inf
+    n_scale_fixes: int = 0  # times the targets' measurement of its map's scale rescaled its map
     last_height_s: float = -np.inf
 
 
@@ -238,6 +239,15 @@ class MapConsensus:
                     self._queue.append(obs)
                 log.debug("%s t=%.1f: targets %s put it %s m from its own estimate (rms %.2f px)", drone_id, t_s,
                           fix.ids, np.round(obs.offset_m, 3), fix.rms_px)
+                observe = getattr(loc, "observe_map_scale", None)
+                if c.targets.observe_map_scale and observe is not None:
+                    scale = self.targets.map_scale(fix, estimate.T_world_cam, estimate.visible_points_world,
+                                                   estimate.visible_points_px)
+                    if scale is not None:  # about the camera: the estimate, and so the offset above, stay put
+                        b = observe(scale.ratio, scale.rel_std, estimate.T_world_cam.t)
+                        dr.n_scale_fixes += b is not None
+                        log.debug("%s t=%.1f: targets %s measure its map's scale %.4f on %d landmarks (rescaled by "
+                                  "%s)", drone_id, t_s, fix.ids, scale.ratio, scale.n_points, b)
         if len(self.ids) < 2:
             return
         for other in self.ids:
@@ -367,4 +377,5 @@ class MapConsensus:
         return {"observations": int(self._used["map"]), "refused": int(self._refused["map"]),
                 "target_observations": int(self._used["target"]), "target_refused": int(self._refused["target"]),
                 "height_observations": int(self._used["height"]), "height_refused": int(self._refused["height"]),
+                "target_scale_fixes": int(sum(dr.n_scale_fixes for dr in self._drones.values())),
                 "shift_m": {d: np.round(self._shift_until(self._drones[d], np.inf), 3).tolist() for d in self.ids}}

@@ -410,8 +410,9 @@ class MissionRunner:
                    for p in mission.drones)
         if self.config.consensus.enabled and (len(mission.drones) > 1 or targets is not None):
             if able:
-                locator = None if targets is None else TargetLocator(targets, intrinsics,
-                                                                     self.config.consensus.targets)
+                # the keyframes it searches are the localizer's, undistorted: the ideal pinhole with the same K
+                pinhole = replace(intrinsics, dist=(0.0,) * 5)
+                locator = None if targets is None else TargetLocator(targets, pinhole, self.config.consensus.targets)
                 self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones},
                                               self.config.consensus, locator)
             else:

@@ -153,9 +153,9 @@ class FlowMapScaleFilter:
         """An observation ``y = H x + noise(r)``'s innovation and its variance."""
         return y - float(H @ self.x), float(H @ self.P @ H) + r
 
-    def _update(self, y: float, H: np.ndarray, r: float) -> bool:
+    def _update(self, y: float, H: np.ndarray, r: float, gate: bool = True) -> bool:
         innov, S = self._innovation(y, H, r)
-        if innov * innov > _CHI2_1DOF_GATE * S:
+        if gate and innov * innov > _CHI2_1DOF_GATE * S:
             return False
         K = self.P @ H / S
         self.x = self.x + K * innov
@@ -192,20 +192,22 @@ class FlowMapScaleFilter:
             self.n_scale_changes += 1
             logger.debug("map scale change detected by the flow windows (%d so far)", self.n_scale_changes)
 
-    def observe_baro_window(self, slope: float, rel_std: float) -> bool:
-        """One climb: barometric over visual height change (true / map length), with its relative error."""
+    def observe_baro_window(self, slope: float, rel_std: float, gate: bool = True) -> bool:
+        """One climb: barometric over visual height change (true / map length), with its relative error; ``gate``
+        False takes it whatever the filter believes (a measurement whose own checks bound its error)."""
         if not (np.isfinite(slope) and slope > 0 and rel_std > 0):
             return False
-        ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2)
+        ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2, gate)
         self.n_baro_windows += ok
         return ok
 
-    def absolute_correction(self, slope: float, rel_std: float, min_correction: float) -> float | None:
+    def absolute_correction(self, slope: float, rel_std: float, min_correction: float,
+                            gate: bool = True) -> float | None:
         """An observation of the map's whole scale (true over map length, like a climb's, with its relative
         error), and the factor to scale the map by so that it agrees with the posterior — already booked
-        (:meth:`map_rescaled`). None if the observation is gated out or the correction is below
+        (:meth:`map_rescaled`). None if the observation is gated out (``gate``) or the correction is below
         ``min_correction``: the caller then leaves the map as it is."""
-        if not self.observe_baro_window(slope, rel_std):
+        if not self.observe_baro_window(slope, rel_std, gate):
             return None
         b = 1.0 / (1.0 + self.map_scale_error)
         if abs(b - 1.0) < min_correction:

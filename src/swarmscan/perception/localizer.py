@@ -292,6 +292,7 @@ class DroneLocalizer:
         self._last_map_t_s = -np.inf  # when PnP last placed the camera on its landmarks
         self._turn_pitch_rad: float | None = None  # gimbal pitch when the last turn ended (or at the start)
         self._turn_t_s = np.inf  # when the gimbal last turned by new_map_turn_deg; inf once that piece was told
+        self._piece_t_s = -np.inf  # creation time of the oldest landmark of the piece of map tracked now
         # windows: (t, flow disp, map disp, map position (3,) at the window's start)
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
@@ -453,6 +454,7 @@ class DroneLocalizer:
             self.flow_filter.new_map()
             self._restart_scale_windows()
             self._turn_t_s = np.inf
+            self._piece_t_s = oldest
         self._last_map_t_s = t_s
 
     def _restart_scale_windows(self) -> None:
@@ -749,6 +751,31 @@ class DroneLocalizer:
         logger.info("map scaled by %.4f about the start from the height climbed (%.1f m; flow scale %.4f)", b, dh,
                     self.flow_filter.flow_scale)
         return self._rescale(b, T_vis)
+
+    def observe_map_scale(self, ratio: float, rel_std: float, pivot_world: np.ndarray,
+                          max_deviation: float = 0.15) -> float | None:
+        """An outside measurement of the scale of the map being tracked (true over map distance with its relative
+        error; surveyed targets in view give one, :meth:`swarmscan.perception.targets.TargetLocator.map_scale`).
+
+        It goes to the flow/map scale filter ungated (its own checks bound it; the filter's belief in the map
+        comes from the flow's scale learnt on that same map), which weighs it against the flow windows and climbs
+        and re-learns the flow's scale with it. The piece of map being tracked — landmarks tracked now or created
+        since tracking began on that piece — is then scaled about ``pivot_world`` (3,), the camera, so the pose
+        stays where it is, by the filter's correction; returns that factor, or None if no correction was due
+        (or the measurement is more than ``max_deviation`` from 1: not this map's scale)."""
+        if not (np.isfinite(ratio) and abs(ratio - 1.0) <= max_deviation):
+            return None
+        b = self.flow_filter.absolute_correction(ratio, rel_std, self.config.height_scale.min_correction, gate=False)
+        if b is None:
+            return None
+        lm = self.landmarks
+        sel = lm.created_s[:lm.n] >= self._piece_t_s
+        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
+        sel[tracked[tracked < lm.n]] = True
+        self._scale_about(b, np.asarray(pivot_world, float).reshape(3), sel, velocity=False)
+        logger.info("map scaled by %.4f about the camera from an outside measurement (%.4f +- %.3f; flow scale %.4f)",
+                    b, ratio, rel_std, self.flow_filter.flow_scale)
+        return b
 
     def _rescale(self, b: float, T_vis: Pose) -> Pose:
         """Scale everything metric the localizer holds by ``b`` about the start position; returns ``T_vis`` in the

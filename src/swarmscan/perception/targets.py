@@ -51,13 +51,41 @@ class TargetConfig:
     alone); `bench/bench_targets.py` compares."""
     view_margin_px: float = 40.0
     """A target counts as in view when its projected centre is this far inside the image or closer, pixels."""
+    max_off_plane_m: float = 0.1
+    """The markers in view must lie on one plane to within this, metres (the planar solver needs one). The survey's
+    own noise leaves a pair's corners up to ~3 cm off their fitted plane (1 cm per axis): a 2 cm limit silently
+    refused five of the 54 pairs of six ``paper-targets`` seeds, all their sightings, for a whole facade or roof;
+    targets on two surfaces (a facade and the roof) differ by metres."""
+    observe_map_scale: bool = False
+    """A fix also measures the scale of the drone's map in view (:meth:`TargetLocator.map_scale`): the landmarks
+    around the plates lie on their plane, whose true distance the fix gives, and the localizer rescales the piece
+    of map it tracks about the camera (:meth:`DroneLocalizer.observe_map_scale`). Off: on ``paper-targets`` the
+    first sightings measured 1-3.6 % and later ones ~1 % either way, and flown on two seeds it was mixed (seed 42
+    MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 / 0.281 -> 0.304 / 0.320 /
+    0.303 m): each measurement rescales a whole piece about wherever the camera is, and a piece's scale error is
+    not uniform."""
+    scale_radius_m: float = 3.0
+    """Landmarks whose ray meets the plates' plane within this of their centre count as on it, metres (the wall
+    around the plates; farther, pilasters, balconies and the roof's edge break the plane)."""
+    scale_min_points: int = 12
+    """Landmarks on the plane a scale measurement needs."""
+    scale_max_spread: float = 0.05
+    """The landmarks' depth ratios must agree to this (relative median absolute deviation), else no scale."""
+    scale_rel_std: float = 0.01
+    """Relative error assigned to a scale so measured (the fix's depth is good to ~0.5 %, the wall is not quite the
+    plates' plane)."""
 
     def __post_init__(self) -> None:
         if not self.tilt_prior_deg >= 0:
             raise ConfigError(f"targets.tilt_prior_deg must be >= 0, got {self.tilt_prior_deg}")
-        for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m"):
+        for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m", "max_off_plane_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"targets.{name} must be > 0, got {getattr(self, name)}")
+        if self.scale_min_points < 3 or not self.scale_radius_m > 0 or not self.scale_max_spread > 0 \
+                or not self.scale_rel_std > 0:
+            raise ConfigError("targets: scale_min_points must be >= 3 and scale_radius_m, scale_max_spread, "
+                              f"scale_rel_std > 0, got {self.scale_min_points}, {self.scale_radius_m}, "
+                              f"{self.scale_max_spread}, {self.scale_rel_std}")
         if self.min_markers < 1:
             raise ConfigError(f"targets.min_markers must be >= 1, got {self.min_markers}")
         if self.min_ambiguity_ratio < 1:
@@ -74,6 +102,18 @@ class TargetFix:
     """The markers it rests on."""
     rms_px: float
     """Reprojection error of their corners, pixels."""
+
+
+@dataclass(frozen=True)
+class MapScaleMeasurement:
+    """How the drone's map compares in size with the world where a fix is."""
+
+    ratio: float
+    """True over map distance of the landmarks around the plates (1.05: the map is 5 % small)."""
+    rel_std: float
+    """Its relative error."""
+    n_points: int
+    """Landmarks it rests on."""
 
 
 def load_survey(path: str | Path) -> TargetSurvey:
@@ -155,6 +195,43 @@ class TargetLocator:
             return None
         return self._solve(np.vstack(obj), np.vstack(img), tuple(used), T_world_cam_guess)
 
+    def map_scale(self, fix: TargetFix, T_world_cam_map: Pose, points_map: np.ndarray,
+                  points_px: np.ndarray) -> MapScaleMeasurement | None:
+        """The scale of the drone's map at a fix: the landmarks tracked in the fix's image, ``points_map`` (N, 3) in
+        the drone's map at pixels ``points_px`` (N, 2, undistorted), against the plates' plane.
+
+        A landmark on that plane lies, in the world, where its pixel's ray from the fix's pose meets the plane; its
+        depth there over its depth in the camera as the map places it (``T_world_cam_map``, the drone's estimate)
+        is the map's scale, whatever the map's offset. Their median over the wall around the plates is the
+        measurement; None when too few landmarks are on the plane or they disagree (a broken wall)."""
+        c = self.config
+        pts = np.asarray(points_map, float).reshape(-1, 3)
+        px = np.asarray(points_px, float).reshape(-1, 2)
+        if len(pts) < c.scale_min_points or len(px) != len(pts):
+            return None
+        corners = np.vstack([self._corners[i] for i in fix.ids])
+        centre = corners.mean(axis=0)
+        normal = np.linalg.svd(corners - centre)[2][2]
+        K = self.intrinsics
+        rays_cam = np.column_stack([(px[:, 0] - K.cx) / K.fx, (px[:, 1] - K.cy) / K.fy, np.ones(len(px))])
+        rays_world = rays_cam @ fix.T_world_cam.R.T
+        along = rays_world @ normal
+        ok = np.abs(along) > 1e-6
+        depth_true = np.full(len(px), np.nan)
+        depth_true[ok] = ((centre - fix.T_world_cam.t) @ normal) / along[ok]  # along the optical axis (ray z = 1)
+        on_plane = fix.T_world_cam.t + rays_world * depth_true[:, None]
+        depth_map = T_world_cam_map.inverse().apply(pts)[:, 2]
+        near = ok & (depth_true > 0) & (depth_map > 0) & (np.linalg.norm(on_plane - centre, axis=1) <= c.scale_radius_m)
+        if np.count_nonzero(near) < c.scale_min_points:
+            return None
+        r = depth_true[near] / depth_map[near]
+        ratio = float(np.median(r))
+        spread = float(np.median(np.abs(r - ratio))) / ratio
+        if spread > c.scale_max_spread:
+            log.debug("targets %s: the map's scale not measured (landmark ratios spread %.3f)", fix.ids, spread)
+            return None
+        return MapScaleMeasurement(ratio, c.scale_rel_std, int(np.count_nonzero(near)))
+
     def _solve(self, obj_world: np.ndarray, img_px: np.ndarray, ids: tuple[int, ...],
                T_world_cam_guess: Pose) -> TargetFix | None:
         import cv2
@@ -166,8 +243,10 @@ class TargetLocator:
         _, _, Vt = np.linalg.svd(obj_world - origin)
         R_world_plane = Vt.T if np.linalg.det(Vt.T) > 0 else Vt.T * np.array([1.0, 1.0, -1.0])
         local = (obj_world - origin) @ R_world_plane
-        if np.abs(local[:, 2]).max() > 0.02:
-            return None  # targets on different planes in one view: not handled (rare; IPPE needs one plane)
+        off_plane_m = float(np.abs(local[:, 2]).max())
+        if off_plane_m > c.max_off_plane_m:  # targets on different planes in one view: not handled (IPPE needs one)
+            log.debug("targets %s: corners up to %.3f m off their common plane, not used", ids, off_plane_m)
+            return None
         local[:, 2] = 0.0
         # candidates: both poses that fit a plane (IPPE) and the general solver's, each refined on every corner
         n, rvecs, tvecs, _ = cv2.solvePnPGeneric(local, img_px, K, dist, flags=cv2.SOLVEPNP_IPPE)

@@ -99,6 +99,9 @@ class WorldConfig:
     target_survey_std_m: float = 0.01
     """How precisely the targets' corners were measured, each coordinate, metres: the survey handed to the center
     carries this noise (a total station gives ~1 cm)."""
+    target_dictionary: str = DEFAULT_DICTIONARY
+    """OpenCV predefined ArUco dictionary the targets' markers come from (their ids must be in it: DICT_4X4_50 has
+    0-49, DICT_4X4_250 0-249; the smaller ones are the first markers of the larger)."""
 
     def __post_init__(self) -> None:
         self.size_m = tuple(float(v) for v in self.size_m)  # type: ignore[assignment]
@@ -136,6 +139,13 @@ class WorldConfig:
             raise ConfigError("neighbour_count and roof_units must not be negative")
         if not (np.isfinite(self.target_survey_std_m) and self.target_survey_std_m >= 0):
             raise ConfigError(f"world target_survey_std_m={self.target_survey_std_m} must be >= 0")
+        size = _aruco_dictionary_size(self.target_dictionary)
+        if size is None:
+            raise ConfigError(f"world target_dictionary {self.target_dictionary!r} is not an OpenCV ArUco dictionary "
+                              "name such as DICT_4X4_50 or DICT_4X4_250")
+        if any(not 0 <= t.id < size for t in self.target_placements()):
+            raise ConfigError(f"world targets: ids must be in 0..{size - 1} for {self.target_dictionary}; use a larger "
+                              "target_dictionary (e.g. DICT_4X4_250)")
         ids = [t.id for t in self.target_placements()]
         if len(set(ids)) != len(ids):
             raise ConfigError(f"world targets: marker ids must differ, got {ids}")
@@ -242,7 +252,7 @@ class World:
         rng = np.random.default_rng([self.config.seed, 9173])
         std = self.config.target_survey_std_m
         return TargetSurvey({t.id: t.corners_m() + std * rng.standard_normal((4, 3)) for t in self.targets},
-                            DEFAULT_DICTIONARY)
+                            self.config.target_dictionary)
 
     def building_parts(self) -> list[WorldPart]:
         return [p for p in self.parts if p.is_building]
@@ -283,6 +293,15 @@ class World:
 
 # For each face: outward normal name -> (top-left corner selector, u axis, v axis) where the corner
 # selector picks min (0) or max (1) per coordinate; u is "right" and v "down" as seen from outside.
+def _aruco_dictionary_size(name: str) -> int | None:
+    """How many markers OpenCV's predefined ArUco dictionary ``name`` holds; None if there is no such dictionary."""
+    import cv2
+
+    if not name.startswith("DICT_") or not isinstance(getattr(cv2.aruco, name, None), int):
+        return None
+    return int(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name)).bytesList.shape[0])
+
+
 _FACES = {
     "-y": ((0, 0, 1), (1, 0, 0), (0, 0, -1)),
     "+y": ((1, 1, 1), (-1, 0, 0), (0, 0, -1)),
@@ -550,7 +569,7 @@ def build_world(cfg: WorldConfig | dict | None = None) -> World:
         plate = 1.0 + 2.0 * tx.TARGET_MARGIN
         px = int(round(192 * plate))  # 32 texels per cell of the 6 (4 x 4 and its black border)
         key = b.spec(f"target:{t.id}", tx.TextureSpec("target", px, px, (t.size_m * plate,) * 2, int(t.id), False,
-                                                      tx.make_params(dictionary=DEFAULT_DICTIONARY)))
+                                                      tx.make_params(dictionary=cfg.target_dictionary)))
         b.quad(f"target/{t.id}", t.corners_m(plate), [(0, 0), (1, 0), (1, 1), (0, 1)], t.normal, key, False)
 
     az, el = np.radians(cfg.sun_azimuth_deg), np.radians(cfg.sun_elevation_deg)
