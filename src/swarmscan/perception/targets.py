@@ -60,10 +60,10 @@ class TargetConfig:
     """A fix also measures the scale of the drone's map in view (:meth:`TargetLocator.map_scale`): the landmarks
     around the plates lie on their plane, whose true distance the fix gives, and the localizer rescales the piece
     of map it tracks about the camera (:meth:`DroneLocalizer.observe_map_scale`). Off: on ``paper-targets`` the
-    first sightings measured 1-3.6 % and later ones ~1 % either way, and flown on two seeds it was mixed (seed 42
-    MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 / 0.281 -> 0.304 / 0.320 /
-    0.303 m): each measurement rescales a whole piece about wherever the camera is, and a piece's scale error is
-    not uniform."""
+    first sightings measured 1-3.6 % and later ones ~1 % either way (a 60 s flight's debug log), and flown on two
+    seeds it was mixed (seed 42 MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 /
+    0.281 -> 0.304 / 0.320 / 0.303 m): each measurement rescales a whole piece about wherever the camera is, and a
+    piece's scale error is not uniform."""
     scale_radius_m: float = 3.0
     """Landmarks whose ray meets the plates' plane within this of their centre count as on it, metres (the wall
     around the plates; farther, pilasters, balconies and the roof's edge break the plane)."""
