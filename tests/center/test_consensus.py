@@ -73,7 +73,7 @@ class ScaledFakeLocalizer(FakeLocalizer):
         super().__init__(p_true, e)
         self.scales = []
 
-    def observe_map_scale(self, ratio, rel_std, pivot):
+    def observe_map_scale(self, ratio, rel_std, pivot, since_s=None):
         self.scales.append((ratio, rel_std, np.asarray(pivot).copy()))
         return ratio
 

@@ -240,6 +240,12 @@ def test_a_measured_map_scale_rescales_the_piece_of_map_being_tracked_about_the_
     loc.flow_filter.P[1, 1] = 0.005 ** 2  # now sure of it to 0.5 %: a 5 % measurement is 4.5 sigma off
     b2 = loc.observe_map_scale(1.05, 0.01, pivot)
     assert b2 is not None and 1.005 < b2 < 1.015  # not gated out, weighed
+    loc.landmarks.add(np.array([[8.0, 5.0, 2.0]]), np.zeros((1, 3), np.uint8), np.zeros((1, 15, 15), np.uint8),
+                      Pose.identity(), 40.0)
+    before = loc.landmarks.xyz[:4].copy()
+    b3 = loc.observe_map_scale(1.05, 0.01, pivot, since_s=35.0)  # only the map near the camera: created since 35 s
+    assert b3 is not None and np.allclose(loc.landmarks.xyz[:3], before[:3])
+    assert np.allclose(loc.landmarks.xyz[3], pivot + b3 * (before[3] - pivot))
 
 
 @pytest.fixture(scope="module")

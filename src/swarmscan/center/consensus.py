@@ -244,7 +244,8 @@ class MapConsensus:
                     scale = self.targets.map_scale(fix, estimate.T_world_cam, estimate.visible_points_world,
                                                    estimate.visible_points_px)
                     if scale is not None:  # about the camera: the estimate, and so the offset above, stay put
-                        b = observe(scale.ratio, scale.rel_std, estimate.T_world_cam.t)
+                        since = t_s - c.targets.scale_window_s if c.targets.scale_window_s > 0 else None
+                        b = observe(scale.ratio, scale.rel_std, estimate.T_world_cam.t, since_s=since)
                         dr.n_scale_fixes += b is not None
                         log.debug("%s t=%.1f: targets %s measure its map's scale %.4f on %d landmarks (rescaled by "
                                   "%s)", drone_id, t_s, fix.ids, scale.ratio, scale.n_points, b)

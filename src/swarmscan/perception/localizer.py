@@ -753,7 +753,7 @@ class DroneLocalizer:
         return self._rescale(b, T_vis)
 
     def observe_map_scale(self, ratio: float, rel_std: float, pivot_world: np.ndarray,
-                          max_deviation: float = 0.15) -> float | None:
+                          max_deviation: float = 0.15, since_s: float | None = None) -> float | None:
         """An outside measurement of the scale of the map being tracked (true over map distance with its relative
         error; surveyed targets in view give one, :meth:`swarmscan.perception.targets.TargetLocator.map_scale`).
 
@@ -762,14 +762,15 @@ class DroneLocalizer:
         and re-learns the flow's scale with it. The piece of map being tracked — landmarks tracked now or created
         since tracking began on that piece — is then scaled about ``pivot_world`` (3,), the camera, so the pose
         stays where it is, by the filter's correction; returns that factor, or None if no correction was due
-        (or the measurement is more than ``max_deviation`` from 1: not this map's scale)."""
+        (or the measurement is more than ``max_deviation`` from 1: not this map's scale). ``since_s``: only the
+        landmarks tracked now or created since then are rescaled (the map near the camera), not the whole piece."""
         if not (np.isfinite(ratio) and abs(ratio - 1.0) <= max_deviation):
             return None
         b = self.flow_filter.absolute_correction(ratio, rel_std, self.config.height_scale.min_correction, gate=False)
         if b is None:
             return None
         lm = self.landmarks
-        sel = lm.created_s[:lm.n] >= self._piece_t_s
+        sel = lm.created_s[:lm.n] >= (self._piece_t_s if since_s is None else max(self._piece_t_s, since_s))
         tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
         sel[tracked[tracked < lm.n]] = True
         self._scale_about(b, np.asarray(pivot_world, float).reshape(3), sel, velocity=False)

@@ -64,6 +64,9 @@ class TargetConfig:
     seeds it was mixed (seed 42 MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 /
     0.281 -> 0.304 / 0.320 / 0.303 m): each measurement rescales a whole piece about wherever the camera is, and a
     piece's scale error is not uniform."""
+    scale_window_s: float = 0.0
+    """With ``observe_map_scale``: only the landmarks tracked now or created within this long are rescaled, seconds
+    (0: the whole piece of map being tracked)."""
     scale_radius_m: float = 3.0
     """Landmarks whose ray meets the plates' plane within this of their centre count as on it, metres (the wall
     around the plates; farther, pilasters, balconies and the roof's edge break the plane)."""
@@ -78,6 +81,8 @@ class TargetConfig:
     def __post_init__(self) -> None:
         if not self.tilt_prior_deg >= 0:
             raise ConfigError(f"targets.tilt_prior_deg must be >= 0, got {self.tilt_prior_deg}")
+        if not self.scale_window_s >= 0:
+            raise ConfigError(f"targets.scale_window_s must be >= 0 (0: the whole piece), got {self.scale_window_s}")
         for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m", "max_off_plane_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"targets.{name} must be > 0, got {getattr(self, name)}")
