@@ -66,7 +66,8 @@ class TargetConfig:
     piece's scale error is not uniform."""
     scale_window_s: float = 0.0
     """With ``observe_map_scale``: only the landmarks tracked now or created within this long are rescaled, seconds
-    (0: the whole piece of map being tracked)."""
+    (0: the whole piece of map being tracked). 10 s, flown: seed 42 the same as the whole piece to the digit, seed
+    11 0.341 / 0.382 / 0.343 m (the whole piece 0.304 / 0.320 / 0.303, neither 0.286 / 0.287 / 0.281)."""
     scale_radius_m: float = 3.0
     """Landmarks whose ray meets the plates' plane within this of their centre count as on it, metres (the wall
     around the plates; farther, pilasters, balconies and the roof's edge break the plane)."""
