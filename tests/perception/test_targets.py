@@ -111,7 +111,10 @@ def test_a_survey_a_few_centimetres_off_the_plane_is_still_solved_two_surfaces_a
     T = Pose.from_yaw_pitch(np.array([2.4, -4.0, 1.5]), np.radians(90.0), 0.0)
     gray = _gray(renderer, T, scn.camera)
     corners = {i: np.array(c, float) for i, c in world.target_survey().corners_m.items()}
-    corners[1][2, 1] -= 0.025  # one corner measured 2.5 cm proud of the wall
+    corners[1][2, 1] -= 0.025  # two corners of one plate measured 2.5 cm proud of the wall and 2.5 cm into it
+    corners[1][3, 1] += 0.025
+    both = np.vstack([corners[0], corners[1]]) - np.vstack([corners[0], corners[1]]).mean(axis=0)
+    assert np.abs(both @ np.linalg.svd(both)[2][2]).max() > 0.025  # beyond the old 2 cm limit
     fix = TargetLocator(TargetSurvey(corners), scn.camera).locate(gray, T)
     assert fix is not None and np.linalg.norm(fix.T_world_cam.t - T.t) < 0.06
     corners[1][:2, 1] -= 0.3  # its top edge on another surface: no one plane through the pair

@@ -411,8 +411,8 @@ class MissionRunner:
         if self.config.consensus.enabled and (len(mission.drones) > 1 or targets is not None):
             if able:
                 # the keyframes it searches are the localizer's, undistorted: the ideal pinhole with the same K
-                pinhole = replace(intrinsics, dist=(0.0,) * 5)
-                locator = None if targets is None else TargetLocator(targets, pinhole, self.config.consensus.targets)
+                locator = None if targets is None else TargetLocator(targets, replace(intrinsics, dist=(0.0,) * 5),
+                                                                     self.config.consensus.targets)
                 self.consensus = MapConsensus({p.id: localizers[p.id] for p in mission.drones},
                                               self.config.consensus, locator)
             else:

@@ -218,9 +218,7 @@ class TargetLocator:
         corners = np.vstack([self._corners[i] for i in fix.ids])
         centre = corners.mean(axis=0)
         normal = np.linalg.svd(corners - centre)[2][2]
-        K = self.intrinsics
-        rays_cam = np.column_stack([(px[:, 0] - K.cx) / K.fx, (px[:, 1] - K.cy) / K.fy, np.ones(len(px))])
-        rays_world = rays_cam @ fix.T_world_cam.R.T
+        rays_world = self.intrinsics.unproject(px) @ fix.T_world_cam.R.T  # camera rays at z = 1, in the world
         along = rays_world @ normal
         ok = np.abs(along) > 1e-6
         depth_true = np.full(len(px), np.nan)
