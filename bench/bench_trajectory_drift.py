@@ -9,6 +9,9 @@ heading steady is the map's scale. The first pose's error is the start's hand pl
 the planned start): the floor of the un-aligned MAE. ``--window T0-T1`` adds each drone's MAE and maximum
 within that stretch of mission time, also from the true start (the first pose's error taken off), to compare a
 part of two flights whose timetables differ (e.g. the first rows with and without a scale climb before them).
+``--legs`` adds every straight leg (level row or climb) with the estimate's displacement over the truth's, the
+corrections (jumps) left out (``evaluation.trajectory.leg_scale_errors``): the map's scale where the drone flew, and
+whether the barometer's climbs saw what the rows ran on.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 
 
 def main() -> None:
-    from swarmscan.evaluation.trajectory import associate, read_tum
+    from swarmscan.evaluation.trajectory import associate, leg_scale_errors, read_tum
     from swarmscan.geometry import camera_yaw_rad
     from swarmscan.run_folder import RunFolder
 
@@ -28,6 +31,7 @@ def main() -> None:
     ap.add_argument("--run", type=Path, default=Path("runs/paper"), help="a simulated run folder")
     ap.add_argument("--stretches", type=int, default=24, help="how many stretches to split each flight into")
     ap.add_argument("--window", metavar="T0-T1", help="also the errors within this mission-time window, seconds")
+    ap.add_argument("--legs", action="store_true", help="also each level row's and climb's scale error")
     args = ap.parse_args()
     window = None
     if args.window:
@@ -59,6 +63,16 @@ def main() -> None:
                 print(f"  window {args.window} s: MAE {norm[sel].mean():.3f} m, max {norm[sel].max():.3f} m; from the "
                       f"true start MAE {drift.mean():.3f} m, max {drift.max():.3f} m at t "
                       f"{t[sel][np.argmax(drift)]:.0f} s")
+        if args.legs:
+            legs = leg_scale_errors(t, est.positions[ie], gt.positions[ig])
+            for g in legs:
+                print(f"  leg t {g.t0_s:6.1f}-{g.t1_s:6.1f} s  {g.kind:5s} along {'xyz'[g.axis]} {g.true_m:+6.1f} m  "
+                      f"estimate/true - 1 {100 * g.scale_error:+6.2f} %  ({g.n_jumps} jumps left out)")
+            for kind in ("level", "climb"):
+                e = [g.scale_error for g in legs if g.kind == kind]
+                if e:
+                    print(f"  {kind} legs: {len(e)}, mean {100 * np.mean(e):+.2f} %, median |.| "
+                          f"{100 * np.median(np.abs(e)):.2f} %")
         for w in np.array_split(np.arange(len(ie)), args.stretches):
             if len(w) == 0:
                 continue

@@ -8,6 +8,7 @@ import pytest
 from swarmscan.errors import InputDataError
 from swarmscan.evaluation.trajectory import (
     associate,
+    leg_scale_errors,
     read_tum,
     run_trajectory_errors,
     trajectory_errors,
@@ -104,3 +105,22 @@ def test_segment_errors_join_the_center_store_with_the_truth(tmp_path):
     assert res["d0"]["roof"]["mae_m"] == pytest.approx(0.4) and res["d0"]["roof"]["max_m"] == pytest.approx(0.5)
     assert res["d1"]["front"]["mae_m"] == pytest.approx(0.2)
     assert run_segment_errors(tmp_path / "nothing") == {}
+
+def test_leg_scale_errors_find_a_map_too_large_on_rows_and_climbs_but_not_its_jumps():
+    """A snake flown at 1 m/s (two 10 m rows joined by a 4 m climb) estimated by a map 2 % too large about the
+    start, with one 0.2 m correction mid-row: every leg says +2 %, the correction is left out and counted."""
+    t = np.arange(0.0, 24.01, 0.1)
+    p = np.zeros((len(t), 3))
+    p[:, 0] = np.clip(t, 0, 10) - np.clip(t - 14, 0, 10)
+    p[:, 2] = 2.0 + np.clip(t - 10, 0, 4)
+    start = p[0]
+    est = start + 1.02 * (p - start)
+    est[t >= 5.0] += [0.2, 0.0, 0.0]
+    legs = leg_scale_errors(t, est, p)
+    assert [(g.kind, g.axis) for g in legs] == [("level", 0), ("climb", 2), ("level", 0)]
+    assert [round(g.true_m, 1) for g in legs] == [10.0, 4.0, -10.0]
+    assert all(abs(g.scale_error - 0.02) < 5e-4 for g in legs)  # the jump's own step counts as true motion
+    assert [g.n_jumps for g in legs] == [1, 0, 0]
+    assert leg_scale_errors(t[:1], est[:1], p[:1]) == []
+    with pytest.raises(InputDataError):
+        leg_scale_errors(t, est[:, :2], p)

@@ -16,11 +16,12 @@ WINDOW_M = 2.0
 
 
 def _fly(flt: FlowMapScaleFilter | None, rng: np.random.Generator, flow_scale: float, n_facade: int, n_roof: int,
-         drift_per_window: float) -> tuple[list[float], float]:
-    """Simulate windows: the true map scale drifts by ``drift_per_window`` (relative) each window; on the facade
-    every 12th window is also a climb the barometer sees. Corrections the filter proposes are applied to the map.
-    Returns the true map scale error (map / true - 1) after every window and the filter's flow scale."""
-    map_scale = 1.0
+         drift_per_window: float, map_scale0: float = 1.0) -> tuple[list[float], float]:
+    """Simulate windows: the true map scale (``map_scale0`` at first) drifts by ``drift_per_window`` (relative) each
+    window; on the facade every 12th window is also a climb the barometer sees. Corrections the filter proposes are
+    applied to the map. Returns the true map scale error (map / true - 1) after every window and the filter's flow
+    scale."""
+    map_scale = map_scale0
     errors = []
     for i in range(n_facade + n_roof):
         map_scale *= 1.0 + drift_per_window
@@ -227,3 +228,55 @@ def test_the_scale_change_test_does_not_fire_on_plain_noise(seed):
     plain, _ = _fly(without, np.random.default_rng(seed), 1.0, n_facade=200, n_roof=200, drift_per_window=0.0)
     assert with_test.n_scale_changes <= 1
     assert np.max(np.abs(errors)) < np.max(np.abs(plain)) + 0.003
+
+
+def test_a_direct_flow_scale_measurement_observes_the_flow_alone():
+    """Between two absolute fixes the flow's scale is measured directly: it moves the flow's state towards the
+    measurement, and the map's through their correlation only (none yet, so not at all); one far off the filter's
+    belief is refused."""
+    flt = FlowMapScaleFilter()
+    assert flt.observe_flow_scale(1.02, 0.005)
+    assert abs(flt.flow_scale - 1.02) < 0.002 and flt.map_scale_error == 0.0
+    P_before = flt.P.copy()
+    assert not flt.observe_flow_scale(0.9, 0.005)  # 12 % off a scale known to 0.5 %
+    assert np.array_equal(flt.P, P_before) and flt.n_flow_fixes == 1
+    assert not flt.observe_flow_scale(float("nan"), 0.005)
+
+
+def test_a_first_map_placed_by_the_flow_shares_its_scale_error():
+    """The first map's scale comes from keyframes the flow placed: flow 3 % off and triangulation 2.5 % off give a
+    map off by both. Started independent, the first row's windows (which see only the triangulation's part) move
+    the flow's scale by most of it; started with the correlation they leave it alone (they say nothing about it),
+    and after the facade's climbs it is learnt better (worst of six drones)."""
+    worst = {}
+    for correlated in (False, True):
+        moved_row, errs_end = [], []
+        for seed in range(6):
+            rng = np.random.default_rng(10 + seed)
+            true_flow = 1.0 + 0.03 * rng.standard_normal()
+            tri = 1.0 + 0.025 * (1 if seed % 2 else -1)
+            flt = FlowMapScaleFilter(FlowScaleConfig(flow_placed_maps_correlated=correlated))
+            flt.map_from_flow()
+            _fly(flt, rng, true_flow, n_facade=11, n_roof=0, drift_per_window=0.0, map_scale0=true_flow * tri)
+            moved_row.append(abs(flt.flow_scale - 1.0))
+            _fly(flt, rng, true_flow, n_facade=96, n_roof=0, drift_per_window=0.0)
+            errs_end.append(abs(flt.flow_scale / true_flow - 1.0))
+        worst[correlated] = (max(moved_row), max(errs_end))
+        print(f"correlated {correlated}: flow scale moved on the first row by up to {max(moved_row):.4f}; "
+              f"its error after the facade up to {max(errs_end):.4f}")
+    assert worst[False][0] > 0.015 and worst[True][0] < 0.005
+    assert worst[True][1] < 0.6 * worst[False][1]
+
+
+def test_a_new_piece_placed_by_the_flow_shares_the_flow_scales_uncertainty_only_when_asked():
+    """A piece triangulated during a gap was placed by the flow: with the option its scale's error is the flow
+    scale's plus the new-map prior, correlated with it; a piece from a gimbal turn (placed by PnP through the turn)
+    and the option off stay independent."""
+    for correlated, placed, expect_shared in ((True, True, True), (True, False, False), (False, True, False)):
+        flt = FlowMapScaleFilter(FlowScaleConfig(flow_placed_maps_correlated=correlated))
+        flt.P[0, 0] = 0.01 ** 2
+        flt.new_map(placed_by_flow=placed)
+        shared = 0.01 ** 2 if expect_shared else 0.0
+        assert flt.P[0, 1] == flt.P[1, 0] == pytest.approx(shared)
+        assert flt.P[1, 1] == pytest.approx(shared + flt.config.new_map_prior_std ** 2)
+        assert flt.n_new_maps == 1

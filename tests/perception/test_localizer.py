@@ -338,3 +338,43 @@ def test_the_camera_is_located_in_another_drones_map(localized):
     assert n_found >= n_inliers
     assert n_inliers >= 20
     assert np.linalg.norm(centre - kf.T_world_cam.t - offset) < 0.05
+
+
+def test_two_fixes_far_apart_measure_the_flows_scale():
+    """The flow reports 3 % too fast. A drone flying a 20 m row and back (net zero: nothing to learn) and then 25 m
+    on sees fixes at its ends: the first pair closer than the baseline measures nothing, the far one measures the
+    flow's scale to about its 0.6 % error, whatever the drone's own estimate (the fixes are absolute; here it is
+    1 m off), and the filter's flow scale moves to it from its 1.0 prior."""
+    from swarmscan.drones.messages import Telemetry
+
+    loc = _bare_localizer()
+    yaw0 = float(loc._yaw0)
+    rng = np.random.default_rng(3)
+    t, p = 0.0, np.array([0.0, 0.0])
+    fixes = []
+
+    def fly(v_world: np.ndarray, seconds: float) -> None:
+        nonlocal t, p
+        c, s = np.cos(yaw0), np.sin(yaw0)
+        v_flu = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1], 0.0])
+        batch = []
+        for _ in range(int(round(seconds * 20))):
+            t += 0.05
+            p = p + v_world * 0.05
+            batch.append(Telemetry("d0", t, np.array([0.0, 0.0, yaw0]), 5.0,
+                                   1.03 * v_flu + 0.05 * rng.standard_normal(3) * [1, 1, 0], 1.0))
+        loc._apply_telemetry(batch)
+
+    fixes.append(loc.calibrate_flow_on_fix(np.r_[p + 0.03, 5.0], t))  # the reference
+    fly(np.array([1.0, 0.0]), 20.0)
+    fly(np.array([-1.0, 0.0]), 20.0)
+    fixes.append(loc.calibrate_flow_on_fix(np.r_[p - 0.03, 5.0], t))  # back where it started: too close
+    fly(np.array([0.0, 1.0]), 25.0)
+    loc.shift_frame(np.array([1.0, 0.0, 0.0]))  # the drone's own frame is off: nothing to do with the fixes
+    before = loc.flow_filter.flow_scale
+    fixes.append(loc.calibrate_flow_on_fix(np.r_[p + [-0.02, 0.04], 5.0], t))  # 25 m on
+    assert fixes == [None, None, True]
+    assert before == 1.0 and abs(loc.flow_filter.flow_scale - 1.03) < 0.01
+    assert loc.flow_filter.n_flow_fixes == 1 and loc.health()["flow_scale_fixes"] == 1
+    with pytest.raises(InputDataError):
+        loc.calibrate_flow_on_fix(np.array([np.nan, 0.0, 5.0]), t)

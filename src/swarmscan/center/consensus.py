@@ -159,6 +159,7 @@ class _Drone:
     last_obs_s: dict[str, float] = field(default_factory=dict)
     last_target_s: float = -np.inf
     n_scale_fixes: int = 0  # times the targets' measurement of its map's scale rescaled its map
+    n_flow_fixes: int = 0  # times two of its fixes measured its flow's scale
     last_height_s: float = -np.inf
 
 
@@ -239,6 +240,9 @@ class MapConsensus:
                     self._queue.append(obs)
                 log.debug("%s t=%.1f: targets %s put it %s m from its own estimate (rms %.2f px)", drone_id, t_s,
                           fix.ids, np.round(obs.offset_m, 3), fix.rms_px)
+                calibrate = getattr(loc, "calibrate_flow_on_fix", None)
+                if c.targets.calibrate_flow_scale and calibrate is not None:
+                    dr.n_flow_fixes += bool(calibrate(fix.T_world_cam.t, t_s))
                 observe = getattr(loc, "observe_map_scale", None)
                 if c.targets.observe_map_scale and observe is not None:
                     scale = self.targets.map_scale(fix, estimate.T_world_cam, estimate.visible_points_world,
@@ -379,4 +383,5 @@ class MapConsensus:
                 "target_observations": int(self._used["target"]), "target_refused": int(self._refused["target"]),
                 "height_observations": int(self._used["height"]), "height_refused": int(self._refused["height"]),
                 "target_scale_fixes": int(sum(dr.n_scale_fixes for dr in self._drones.values())),
+                "target_flow_fixes": int(sum(dr.n_flow_fixes for dr in self._drones.values())),
                 "shift_m": {d: np.round(self._shift_until(self._drones[d], np.inf), 3).tolist() for d in self.ids}}

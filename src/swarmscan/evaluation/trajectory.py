@@ -201,3 +201,65 @@ def run_segment_errors(run_root: Path) -> dict[str, dict[str, dict]]:
                 float(np.linalg.norm(f.T_world_cam.t - true.t)))
     return {d: {seg: position_error_stats(np.array(v)) for seg, v in sorted(by_seg.items())}
             for d, by_seg in sorted(errs.items())}
+
+
+@dataclass(frozen=True)
+class LegScale:
+    """One straight leg of a flight (a level row or a climb) and how far the estimate says it went."""
+
+    t0_s: float
+    """Start of the leg, seconds."""
+    t1_s: float
+    """End of the leg, seconds."""
+    kind: str
+    """``level`` (a row: horizontal motion) or ``climb`` (vertical motion, up or down)."""
+    axis: int
+    """The world axis the leg runs along (0 x, 1 y, 2 z)."""
+    true_m: float
+    """True displacement along that axis, metres."""
+    scale_error: float
+    """Estimated over true displacement along the axis, minus 1 (0.01: the estimate ran 1 % too far): the map's
+    scale where the drone flew, with the jumps of the estimate (corrections) left out."""
+    n_jumps: int
+    """Steps of the estimate's error larger than the jump threshold within the leg (left out)."""
+
+
+def leg_scale_errors(t_s: np.ndarray, p_est: np.ndarray, p_true: np.ndarray, min_speed_mps: float = 0.3,
+                     min_duration_s: float = 3.0, jump_m: float = 0.03) -> list[LegScale]:
+    """Cut a flight into straight legs by its true velocity (vertical faster than ``min_speed_mps``: a climb; else
+    horizontal faster than it: a level row) and give each leg's scale error (:class:`LegScale`).
+
+    Why: a trajectory error that grows along every row, with the same sign for both directions of the snake, is
+    the map's scale, not its heading or offset; the climbs compare it with the barometer's view. Steps of the error
+    larger than ``jump_m`` between consecutive poses (an anchor, a frame shift, a rescale) are left out, so what is
+    left is the displacement the estimate integrated. ``t_s`` (N,), ``p_est`` and ``p_true`` (N, 3), associated."""
+    t = np.asarray(t_s, float)
+    pe, pg = np.asarray(p_est, float), np.asarray(p_true, float)
+    if not (pe.shape == pg.shape == (len(t), 3)):
+        raise InputDataError(f"leg_scale_errors needs (N,) times and two (N, 3) position arrays, got {t.shape}, "
+                             f"{pe.shape}, {pg.shape}")
+    if len(t) < 2:
+        return []
+    dt = np.maximum(np.diff(t), 1e-9)
+    v = np.diff(pg, axis=0) / dt[:, None]
+    d_err = np.diff(pe - pg, axis=0)
+    jump = np.linalg.norm(d_err, axis=1) > jump_m
+    mode = np.where(np.abs(v[:, 2]) > min_speed_mps, 2, np.where(np.linalg.norm(v[:, :2], axis=1) > min_speed_mps,
+                                                                  1, 0))
+    legs: list[LegScale] = []
+    i = 0
+    while i < len(mode):
+        j = i
+        while j + 1 < len(mode) and mode[j + 1] == mode[i]:
+            j += 1
+        if mode[i] and t[j + 1] - t[i] >= min_duration_s:
+            steps = slice(i, j + 1)
+            moved = pg[j + 1] - pg[i]
+            axis = 2 if mode[i] == 2 else int(np.argmax(np.abs(moved[:2])))
+            true_m = float(np.sum(np.diff(pg[i:j + 2, axis])))
+            est_m = float(np.sum(np.diff(pe[i:j + 2, axis]) - np.where(jump[steps], d_err[steps, axis], 0.0)))
+            if abs(true_m) > 1e-6:
+                legs.append(LegScale(float(t[i]), float(t[j + 1]), "climb" if mode[i] == 2 else "level", axis,
+                                     true_m, est_m / true_m - 1.0, int(np.count_nonzero(jump[steps]))))
+        i = j + 1
+    return legs

@@ -81,6 +81,26 @@ class FlowScaleConfig:
     applied as it is: waiting for significance would leave a saw-tooth of errors the size of its uncertainty)."""
     max_step_correction: float = 0.02
     """At most this relative correction at a time (the rest follows on the next windows)."""
+    flow_placed_maps_correlated: bool = False
+    """The first map and every piece triangulated afresh during a gap take their scale from the keyframes the flow
+    placed (the filter's position, the flow's speed over its learnt scale), so their scale error is the flow
+    scale's error plus the triangulation's: start them with that correlation (``map_prior_std`` and
+    ``new_map_prior_std`` then being the triangulation's part). Without it the two start independent, and the
+    first row's windows, which see only the triangulation's error (the bootstrap map is off by 2-3 %, the flow by
+    its own error, which the map shares), put most of it into the flow's scale: on a paper flight one drone's
+    flow scale was learnt 2.3 % low on its first row from a flow right to 0.05 %, the climbs pulled it back only
+    to -1.2 % over the facade, and the windows kept the map ~1.5 % too large against the barometer all the way up."""
+    fix_baseline_m: float = 15.0
+    """Two absolute fixes of the camera (surveyed targets) this far apart horizontally, or farther, measure the
+    flow's scale directly: the raw flow integrated between them against the fixes' displacement, metres
+    (:meth:`FlowMapScaleFilter.observe_flow_scale`)."""
+    fix_disp_std_m: float = 0.1
+    """Error of that displacement comparison from the two fixes (a few centimetres each), metres; the
+    measurement's relative error is the total over the baseline."""
+    fix_flow_std_m_per_sqrt_s: float = 0.015
+    """... and from the flow between them, growing with the time between the fixes, metres per square-root second:
+    its white noise integrated (0.05 m/s at 20 Hz: 0.011) and the estimated heading's wander, which turns the
+    flow's displacement on each snake row by a different angle."""
     new_map_prior_std: float = 0.05
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
@@ -105,6 +125,7 @@ class FlowScaleConfig:
 
     def __post_init__(self) -> None:
         for name in ("window_s", "min_move_m", "window_disp_std_m", "flow_prior_std", "map_prior_std",
+                     "fix_baseline_m", "fix_disp_std_m", "fix_flow_std_m_per_sqrt_s",
                      "new_map_prior_std", "cusum_threshold", "scale_change_std",
                      "scale_change_max_flow_std"):
             if getattr(self, name) <= 0:
@@ -129,6 +150,8 @@ class FlowMapScaleFilter:
         """Product of every map correction applied from this filter."""
         self.n_new_maps = 0
         """How many times tracking resumed on a piece of map triangulated afresh."""
+        self.n_flow_fixes = 0
+        """How many direct measurements of the flow's scale (between absolute fixes) were taken."""
         self.n_scale_changes = 0
         """How many times the flow windows' CUSUM test found the map's scale changed."""
         self._cusum = np.zeros(2)  # (rising, falling) sums of normalised innovations
@@ -201,6 +224,17 @@ class FlowMapScaleFilter:
         self.n_baro_windows += ok
         return ok
 
+    def observe_flow_scale(self, ratio: float, rel_std: float) -> bool:
+        """A direct measurement of the flow's scale (reported over true displacement, with its relative error): the
+        raw flow integrated between two absolute fixes of the drone against the fixes' displacement. It observes
+        ``g`` alone, where a flow window observes ``g - a`` and a climb ``a``; gated like them (a wrong fix is
+        refused). Returns False if refused."""
+        if not (np.isfinite(ratio) and ratio > 0 and rel_std > 0):
+            return False
+        ok = self._update(math.log(ratio), np.array([1.0, 0.0]), rel_std ** 2)
+        self.n_flow_fixes += ok
+        return ok
+
     def absolute_correction(self, slope: float, rel_std: float, min_correction: float,
                             gate: bool = True) -> float | None:
         """An observation of the map's whole scale (true over map length, like a climb's, with its relative
@@ -219,14 +253,28 @@ class FlowMapScaleFilter:
         """The map being tracked was multiplied by ``factor`` (by this filter's correction or another's)."""
         self.x[1] += math.log(factor)
 
-    def new_map(self) -> None:
+    def new_map(self, placed_by_flow: bool = False) -> None:
         """The camera now tracks a piece of map triangulated afresh: its scale error is new, independent of the
-        old one and of the flow's, and as uncertain as the new-map prior."""
-        self.x[1] = 0.0
-        self.P[0, 1] = self.P[1, 0] = 0.0
-        self.P[1, 1] = self.config.new_map_prior_std ** 2
-        self._cusum[:] = 0.0
+        old one, and as uncertain as the new-map prior. ``placed_by_flow``: its keyframes were placed by the flow
+        (a gap with no landmark in view), so with ``flow_placed_maps_correlated`` it shares the flow scale's error
+        (:meth:`map_from_flow`); else it is independent of it too."""
+        self._restart_map(self.config.new_map_prior_std, placed_by_flow)
         self.n_new_maps += 1
+
+    def map_from_flow(self) -> None:
+        """The first map was just triangulated from keyframes the flow placed: with ``flow_placed_maps_correlated``
+        its scale error is the flow scale's error plus ``map_prior_std`` of triangulation (else nothing changes)."""
+        if self.config.flow_placed_maps_correlated:
+            self._restart_map(self.config.map_prior_std, True)
+
+    def _restart_map(self, triangulation_std: float, placed_by_flow: bool) -> None:
+        # the map's length over the truth is the flow's error left after its learnt scale, times the triangulation's:
+        # a = (g_true - x[0]) + e, so its error has the flow scale's variance, and covariance with it
+        shared = float(self.P[0, 0]) if placed_by_flow and self.config.flow_placed_maps_correlated else 0.0
+        self.x[1] = 0.0
+        self.P[0, 1] = self.P[1, 0] = shared
+        self.P[1, 1] = shared + triangulation_std ** 2
+        self._cusum[:] = 0.0
 
     def proposed_correction(self) -> float | None:
         """Factor to multiply the tracked map by, or None while the error is small."""

@@ -323,6 +323,7 @@ class DroneLocalizer:
         self.n_anchors_refused = 0
         """Anchor poses refused by their gate (the re-found landmarks are then not used)."""
         self._p_prev: np.ndarray | None = None
+        self._fix_ref: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, xy, raw flow disp) at a fix
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -451,7 +452,7 @@ class DroneLocalizer:
         if c.relearn_new_map_scale and (after_gap or after_turn):
             logger.debug("t=%.1f: tracking a new piece of map (%s)", t_s,
                          f"after {gap:.1f} s without" if after_gap else "triangulated since the gimbal turned")
-            self.flow_filter.new_map()
+            self.flow_filter.new_map(placed_by_flow=after_gap)
             self._restart_scale_windows()
             self._turn_t_s = np.inf
             self._piece_t_s = oldest
@@ -778,6 +779,38 @@ class DroneLocalizer:
                     b, ratio, rel_std, self.flow_filter.flow_scale)
         return b
 
+    def calibrate_flow_on_fix(self, c_world: np.ndarray, t_s: float) -> bool | None:
+        """An absolute position of the camera now (3,), in the world frame (a surveyed-target fix), used to measure
+        the optical flow's scale: the raw flow integrated since an earlier fix at least
+        ``flow_scale.fix_baseline_m`` away horizontally, against the two fixes' displacement.
+
+        Why: the flow windows and the climbs learn the flow's scale only to ~0.5-1 % (the barometer's drift over each
+        climb), and the map's horizontal scale follows it (the paper-targets flights' error along each row grew at
+        about the flow scale's own error, with its sign, for every drone). Two fixes 20 m apart measure it to ~0.5 %,
+        independently of the map and of this drone's frame error. Returns whether the filter took a measurement
+        (None: no earlier fix far enough yet; the first such fix is kept as the reference)."""
+        fc = self.config.flow_scale
+        p = np.asarray(c_world, float).reshape(3)[:2]
+        if not np.all(np.isfinite(p)):
+            raise InputDataError(f"calibrate_flow_on_fix needs a finite position, got {c_world}")
+        if self._fix_ref is None:
+            self._fix_ref = (t_s, p, self._flow_disp_world.copy())
+            return None
+        t0, p0, f0 = self._fix_ref
+        d = p - p0
+        length = float(np.linalg.norm(d))
+        if length < fc.fix_baseline_m:
+            return None
+        ratio = float((self._flow_disp_world - f0) @ d) / length ** 2
+        std_m = float(np.hypot(fc.fix_disp_std_m, fc.fix_flow_std_m_per_sqrt_s * np.sqrt(max(t_s - t0, 0.0))))
+        before = self.flow_filter.flow_scale
+        ok = self.flow_filter.observe_flow_scale(ratio, std_m / length)
+        logger.log(logging.INFO if ok else logging.DEBUG, "t=%.1f: flow scale %.4f measured between fixes %.1f m "
+                   "(%.0f s) apart (+- %.2f %%): %s, %.4f -> %.4f", t_s, ratio, length, t_s - t0,
+                   100 * std_m / length, "taken" if ok else "refused", before, self.flow_filter.flow_scale)
+        self._fix_ref = (t_s, p, self._flow_disp_world.copy())
+        return ok
+
     def _rescale(self, b: float, T_vis: Pose) -> Pose:
         """Scale everything metric the localizer holds by ``b`` about the start position; returns ``T_vis`` in the
         rescaled map."""
@@ -1041,7 +1074,10 @@ class DroneLocalizer:
                         px_i = np.round(tracks.px[gi]).astype(int)
                         rgb = image_rgb[px_i[:, 1], px_i[:, 0]] if image_rgb.ndim == 3 else \
                             np.repeat(gray[px_i[:, 1], px_i[:, 0], None], 3, axis=1)
+                        first_map = self.landmarks.n == 0
                         ids = self.landmarks.add(Xg, rgb, patches, T_tri, frame.t_s, par[good][pok])
+                        if first_map:  # the bootstrap: its baseline is the filter's, i.e. the flow's
+                            self.flow_filter.map_from_flow()
                         tracks.landmark[gi] = ids
                         new_xyz, new_rgb = Xg, np.asarray(rgb, np.uint8)
             # re-found landmarks become tracks (KLT follows them from now on)
@@ -1075,6 +1111,7 @@ class DroneLocalizer:
             "line_fixes": int(h.n_line_fixes) if h is not None else 0,
             "flow_scale": float(self.flow_scale),
             "flow_scale_std": float(np.exp(np.sqrt(self.flow_filter.P[0, 0])) - 1.0),
+            "flow_scale_fixes": int(self.flow_filter.n_flow_fixes),
             "landmarks": int(self.landmarks.n),
             "landmarks_retriangulated": int(self.n_retriangulated),
         }

@@ -64,6 +64,10 @@ class TargetConfig:
     seeds it was mixed (seed 42 MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 /
     0.281 -> 0.304 / 0.320 / 0.303 m): each measurement rescales a whole piece about wherever the camera is, and a
     piece's scale error is not uniform."""
+    calibrate_flow_scale: bool = False
+    """Fixes also measure the drone's optical-flow scale: the raw flow integrated between two fixes far enough
+    apart against their displacement (:meth:`DroneLocalizer.calibrate_flow_on_fix`). The map's horizontal scale
+    follows the flow's learnt scale, off by 0.5-1 % after the climbs."""
     scale_window_s: float = 0.0
     """With ``observe_map_scale``: only the landmarks tracked now or created within this long are rescaled, seconds
     (0: the whole piece of map being tracked). 10 s, flown: seed 42 the same as the whole piece to the digit, seed
