@@ -280,3 +280,45 @@ def test_a_new_piece_placed_by_the_flow_shares_the_flow_scales_uncertainty_only_
         assert flt.P[0, 1] == flt.P[1, 0] == pytest.approx(shared)
         assert flt.P[1, 1] == pytest.approx(shared + flt.config.new_map_prior_std ** 2)
         assert flt.n_new_maps == 1
+
+
+def _climb_slopes(config, rng: np.random.Generator, map_scale: float = 1.0) -> tuple[float, float, int]:
+    """One 4.5 m climb at 0.9 m/s between level stretches, seen by the paper scenario's barometer (25 Hz, 5 cm white
+    noise, 0.15 m drift over 60 s) in a map scaled by ``map_scale``: the windows' slopes combined by their stated
+    errors, that combined error, and how many windows."""
+    from swarmscan.perception.scale import BaroScaleObserver
+
+    obs = BaroScaleObserver(config)
+    windows = []
+    drift, phi = 0.15 * rng.standard_normal(), np.exp(-0.04 / 60.0)
+    for k in range(int(25 * (6.0 + 4.5 / 0.9))):
+        t = k / 25.0
+        z = float(np.clip((t - 3.0) * 0.9, 0.0, 4.5))
+        drift = phi * drift + 0.15 * np.sqrt(1.0 - phi ** 2) * rng.standard_normal()
+        n = obs.n_windows
+        obs.add(t, map_scale * z, z + drift + 0.05 * rng.standard_normal())
+        if obs.n_windows > n:
+            windows.append(obs.last_window)
+    w = np.array(windows)
+    info = 1.0 / w[:, 1] ** 2
+    return float(np.sum(w[:, 0] * info) / info.sum()), float(1.0 / np.sqrt(info.sum())), len(w)
+
+
+def test_one_window_per_whole_climb_tells_the_scale_better_than_short_windows():
+    """Short windows close at 0.8 m climbed, where the barometer's white noise alone is ~4 % of the slope: five of
+    them per climb tell the map's scale to ~2.3 %; one window over the whole climb to ~1.5 %, and says so."""
+    from swarmscan.perception.scale import ScaleConfig
+
+    spread, stated, count = {}, {}, {}
+    for whole in (False, True):
+        rng = np.random.default_rng(0)
+        r = np.array([_climb_slopes(ScaleConfig(whole_climbs=whole), rng, map_scale=1.02) for _ in range(120)])
+        spread[whole], stated[whole], count[whole] = float(np.std(r[:, 0])), float(np.mean(r[:, 1])), r[:, 2]
+        assert abs(np.mean(r[:, 0]) - 1.0 / 1.02) < 0.004  # unbiased: the map is 2 % too large
+        print(f"whole climbs {whole}: {np.mean(r[:, 2]):.1f} windows per climb, combined slope spread "
+              f"{spread[whole]:.4f} (stated {stated[whole]:.4f})")
+    assert np.all(count[True] == 1) and np.mean(count[False]) > 3
+    assert spread[True] < 0.75 * spread[False]
+    assert 0.7 < stated[True] / spread[True] < 1.3  # its stated error is about right
+    with pytest.raises(ConfigError):
+        ScaleConfig(climb_end_m=0.0)

@@ -42,12 +42,36 @@ class ScaleConfig:
     """Corrections smaller than this relative amount are not applied."""
     max_correction: float = 0.15
     """A window implying a larger relative scale error than this is treated as an outlier."""
+    whole_climbs: bool = False
+    """One window per climb: the window closes when the climb is over (the visual height rose less than
+    ``climb_end_m`` in the last second) rather than as soon as it spans ``min_climb_m``, and it may be up to
+    ``climb_window_s`` long. Why: at 25 Hz the barometer's white noise (5 cm per sample) puts a window of
+    ``min_climb_m`` = 0.8 m climbed in ~1 s off by ~4 % in slope on its own, so a 4.5 m climb cut into five such
+    windows told the map's scale to ~2.5 %, where one window over all of it tells it to ~1.2 % (the drift over
+    the climb's few seconds, ``window_height_std_m``, then dominates). Off: replayed on the paper scenario
+    (consensus off, 0-200 s) it brought seed 42's learnt flow scales within 0.14 % of the truth (0.37 % by default)
+    yet its MAE went 0.350 -> 0.368 m; seed 7's 0.440 -> 0.425 m. Mixed, so not yet on."""
+    climb_window_s: float = 10.0
+    """With ``whole_climbs``: the longest a window may be, seconds (a climb and a little level flight either side)."""
+    climb_end_m: float = 0.1
+    """With ``whole_climbs``: less than this rise over the last second ends the climb, metres."""
+    climb_height_std_m: float = 0.065
+    """With ``whole_climbs``: the effective error of the height change over one whole climb, metres (the
+    barometer's drift over its few seconds and its white noise; 300 simulated 4.5 m climbs at 0.9 m/s with the
+    paper scenario's barometer gave slopes spread by 1.5 %, i.e. 0.066 m; the short windows' five per climb, 2.3 %
+    together)."""
     global_corrections: bool = False
     """Apply the accumulated correction to the whole map about the start (the model of one scale error for the
     whole flight, from the bootstrap). False: the windows only feed the local map-scale filter
     (:mod:`swarmscan.perception.flow_scale`), which corrects the part of the map being tracked — the scale
     drifts, and a correction about the start moved a drone on the paper's back facade, 50 m from the start, by
     0.6-1.4 m."""
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "window_height_std_m", "min_climb_m", "climb_window_s", "climb_end_m",
+                     "climb_height_std_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"scale.{name} must be > 0, got {getattr(self, name)}")
 
 
 class BaroScaleObserver:
@@ -69,11 +93,15 @@ class BaroScaleObserver:
         """Add one sample; returns a scale factor to apply to the map (about the start) or None."""
         c = self.config
         self._buf.append((t_s, z_visual_m, height_baro_m))
-        while self._buf and self._buf[0][0] < t_s - c.window_s:
+        while self._buf and self._buf[0][0] < t_s - (c.climb_window_s if c.whole_climbs else c.window_s):
             self._buf.popleft()
         z = np.array([b[1] for b in self._buf])
         if len(z) < 10 or z.max() - z.min() < c.min_climb_m:
             return None
+        if c.whole_climbs:
+            last_s = np.array([b[0] for b in self._buf]) >= t_s - 1.0
+            if np.ptp(z[last_s]) >= c.climb_end_m:
+                return None  # still climbing
         h = np.array([b[2] for b in self._buf])
         zc, hc = z - z.mean(), h - h.mean()
         sxx, sxy = float(zc @ zc), float(zc @ hc)
@@ -82,9 +110,10 @@ class BaroScaleObserver:
             logger.debug("scale window rejected: slope %.3f", sxy / sxx)
             return None
         span = float(z.max() - z.min())
-        info = (span / c.window_height_std_m) ** 2
+        std_m = c.climb_height_std_m if c.whole_climbs else c.window_height_std_m
+        info = (span / std_m) ** 2
         # slope of barometric against visual height, relative to the scale applied so far
-        self.last_window = (sxy / sxx, c.window_height_std_m / span)
+        self.last_window = (sxy / sxx, std_m / span)
         if not c.global_corrections:
             self.n_windows += 1
             return None
