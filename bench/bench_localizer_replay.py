@@ -34,7 +34,7 @@ import pickle
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import MISSING, dataclass, fields, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -191,9 +191,23 @@ class _Truth:
         return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else float("nan")
 
 
+def _config_upgraded(config, prefix: str, missing: list[str]) -> None:
+    """Give a configuration unpickled from an older version (and its sections) the fields it did not have yet, at
+    their defaults (a pickled dataclass keeps only the fields it had)."""
+    for f in fields(config):
+        if f.name not in vars(config):
+            value = f.default if f.default_factory is MISSING else f.default_factory()
+            object.__setattr__(config, f.name, value)  # the configurations are frozen
+            missing.append(f"{prefix}{f.name}")
+        elif is_dataclass(getattr(config, f.name)):
+            _config_upgraded(getattr(config, f.name), f"{prefix}{f.name}.", missing)
+
+
 def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
     """``loc`` (unpickled from a segment an older version recorded) with the attributes that version did not have
     yet, at a new localizer's initial values, so that a change can be replayed on segments recorded before it."""
+    config_missing: list[str] = []
+    _config_upgraded(loc.config, "config.", config_missing)
     fresh = DroneLocalizer(loc.intrinsics, Pose(loc.R_world_cam, loc.kf.position), loc.config)
     missing = [k for k in vars(fresh) if k not in vars(loc)]
     for k in missing:
@@ -203,6 +217,7 @@ def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
         if k not in vars(store):
             setattr(store, k, np.zeros((cap,) + a.shape[1:], a.dtype))
             missing.append(f"landmarks.{k}")
+    missing += config_missing
     if missing:
         print(f"  warning: segment recorded by an older version: {', '.join(missing)} set to their initial values")
     return loc

@@ -378,3 +378,26 @@ def test_two_fixes_far_apart_measure_the_flows_scale():
     assert loc.flow_filter.n_flow_fixes == 1 and loc.health()["flow_scale_fixes"] == 1
     with pytest.raises(InputDataError):
         loc.calibrate_flow_on_fix(np.array([np.nan, 0.0, 5.0]), t)
+
+
+def test_the_window_adjustment_runs_on_the_rendered_snake_within_the_localizers_bounds(snake_sequence, localized):
+    """``local_ba`` on the rendered snake: every keyframe once the window is full is adjusted, none refused, and the
+    error stays within the localizer's bounds. It does not help here (MAE 0.086 against 0.068 m without; with the
+    orientations free 0.073, soft-L1 0.079, three fixed keyframes 0.080, twelve in the window 0.089, the filter
+    left where it is 0.097): the snake's error is not a scale drift along long rows."""
+    import dataclasses
+
+    from swarmscan.perception.local_ba import LocalBAConfig
+    from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+
+    seq = snake_sequence
+    loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0],
+                         dataclasses.replace(LocalizerConfig(), local_ba=LocalBAConfig(enabled=True)))
+    estimates = [loc.update(f, tm) for f, tm in zip(seq.frames, seq.telemetry, strict=True)]
+    err, err_default = _errors(estimates, seq), _errors(localized[1], seq)
+    h = loc.health()
+    print(f"window adjustments {h['window_adjustments']} ({h['window_adjustments_refused']} refused) over "
+          f"{loc.vo.n_keyframes} keyframes: MAE {err.mean():.3f} m (max {err.max():.3f}) against "
+          f"{err_default.mean():.3f} m (max {err_default.max():.3f}) without")
+    assert h["window_adjustments"] >= 0.5 * loc.vo.n_keyframes and h["window_adjustments_refused"] <= 2
+    assert err.mean() < 0.20 and err.max() < 0.50

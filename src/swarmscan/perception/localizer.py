@@ -14,6 +14,8 @@ hand-placed start pose. How the pieces combine:
   the telemetry); landmarks that left the view are searched again by patch matching when the drone comes back
   over them (the next snake row overlaps the previous one), and a pose from those older landmarks alone pulls
   the estimate back onto the map — the mechanism that keeps drift bounded.
+* **Window** (off by default, ``LocalizerConfig.local_ba``) — after each keyframe the last keyframes' centres and
+  the landmarks they share are bundle-adjusted together (:mod:`swarmscan.perception.local_ba`).
 * **Loss** — if VO loses its tracks, the filter coasts on telemetry until landmarks are re-found or new ones
   triangulated.
 """
@@ -41,6 +43,7 @@ from swarmscan.perception.landmarks import (
     retriangulate,
     triangulate,
 )
+from swarmscan.perception.local_ba import KeyframeWindow, LocalBAConfig, adjust_window
 from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
@@ -177,6 +180,8 @@ class LocalizerConfig:
     """Time constant with which the barometer's slowly drifting offset is re-estimated against the map, s."""
     flow_scale: FlowScaleConfig = field(default_factory=FlowScaleConfig)
     """The optical flow's scale and the local map scale, learnt together from flow windows and climbs."""
+    local_ba: LocalBAConfig = field(default_factory=LocalBAConfig)
+    """The bundle adjustment of the last keyframes and their landmarks after each keyframe."""
     start_position_std_m: float = 0.3
     """How well the drone was put at its planned start (by hand), metres: the floor of every position's
     absolute uncertainty, which nothing on board can remove."""
@@ -305,6 +310,9 @@ class DroneLocalizer:
         self._p_start = T_world_cam_start.t.copy()
         self.scale_observer = BaroScaleObserver(self.config.scale)
         self._kf_pose: Pose | None = None
+        self._kf_t_s = -np.inf  # when the keyframe of ``_kf_pose`` was taken
+        self.ba_window = KeyframeWindow(self.config.local_ba)
+        """The last keyframes' poses and observations (``LocalizerConfig.local_ba``), moved with the map."""
         self._boot: tuple[Pose, dict[int, np.ndarray]] | None = None
         self._rot_corr = np.zeros(3)  # low-passed rotation vector from the PnP rotation to the IMU prediction
         self.n_frames = 0
@@ -625,8 +633,7 @@ class DroneLocalizer:
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
         self.kf.x[3:] = R_turn @ self.kf.x[3:]
         self.R_world_cam = R_turn @ self.R_world_cam
-        if self._kf_pose is not None:
-            self._kf_pose = delta @ self._kf_pose
+        self._move_keyframes(lambda T: delta @ T)
         if self._boot is not None:
             self._boot = (delta @ self._boot[0], self._boot[1])
         if abs(turn) > np.radians(0.5):
@@ -703,8 +710,7 @@ class DroneLocalizer:
         if self.landmarks.n:
             self.landmarks.move(np.arange(self.landmarks.n), move)
         self.kf.x[:3] += d
-        if self._kf_pose is not None:
-            self._kf_pose = move @ self._kf_pose
+        self._move_keyframes(lambda T: move @ T)
         if self._boot is not None:
             self._boot = (move @ self._boot[0], self._boot[1])
         self._p_start = self._p_start + d
@@ -721,6 +727,41 @@ class DroneLocalizer:
         self._height_init = [(t, o + float(d[2])) for t, o in self._height_init]
         self.scale_observer.shift_buffer(float(d[2]))
 
+    def _move_keyframes(self, fn) -> None:
+        """Apply a correction of the map (a function of a pose) to the keyframe poses held: the last one and the
+        bundle-adjustment window's, which must stay in the frame of the landmarks they saw."""
+        if self._kf_pose is not None:
+            self._kf_pose = fn(self._kf_pose)
+        self.ba_window.transform(fn)
+
+    def _adjust_window(self, T_kf: Pose, t_s: float) -> Pose:
+        """Add this keyframe to the window and bundle-adjust it (``LocalizerConfig.local_ba``); returns the
+        keyframe's pose afterwards. The adjusted landmarks take their new positions (their creation rays turned
+        through them, for ``retriangulate``) and, with ``move_filter``, the filter's position moves by the
+        keyframe's correction, as for an anchor."""
+        tracks = self.vo.tracks
+        sel = np.flatnonzero(tracks.landmark >= 0)
+        self.ba_window.add(t_s, T_kf, tracks.landmark[sel], tracks.px[sel].astype(float))
+        res = adjust_window(self.ba_window, self.landmarks.xyz[:self.landmarks.n], self._anchored_mask(),
+                            self.intrinsics)
+        if res is None:
+            return T_kf
+        lm = self.landmarks
+        lm.xyz[res.landmark_ids] = res.xyz
+        d = res.xyz - lm.ray_origin[res.landmark_ids]
+        lm.view_dir[res.landmark_ids] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        T_new = res.poses[-1]
+        shift = T_new.t - T_kf.t
+        if self.config.local_ba.move_filter:
+            self.kf.x[:3] += shift
+            if self._last_pnp_c is not None:  # the scale windows measure motion, not this correction
+                self._last_pnp_c = self._last_pnp_c + shift
+            self.scale_observer.shift_buffer(float(shift[2]))
+        logger.debug("t=%.1f: window of %d keyframes adjusted on %d observations (%.2f -> %.2f px): keyframe moved "
+                     "%s m", t_s, len(self.ba_window), res.n_observations, res.rms_before_px, res.rms_after_px,
+                     np.round(shift, 3))
+        return T_new
+
     def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool) -> None:
         """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
         the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
@@ -729,8 +770,7 @@ class DroneLocalizer:
         self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
         if velocity:
             self.kf.x[3:] *= b
-        if self._kf_pose is not None:
-            self._kf_pose = Pose(self._kf_pose.R, pivot + b * (self._kf_pose.t - pivot))
+        self._move_keyframes(lambda T: Pose(T.R, pivot + b * (T.t - pivot)))
         if self._boot is not None:
             self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
         self._restart_scale_windows()
@@ -1023,8 +1063,7 @@ class DroneLocalizer:
                         uv, z = self.intrinsics.project(T_vis.inverse().apply(self.landmarks.xyz[ids]))
                         err = np.linalg.norm(uv - tracks.px[lm_idx], axis=1)
                         tracks.landmark[lm_idx[(err > 2 * c.pnp_reprojection_px) | (z <= 0)]] = -1
-                    if self._kf_pose is not None:
-                        self._kf_pose = delta @ self._kf_pose
+                    self._move_keyframes(lambda T: delta @ T)
                     self._anchored_mask()[found_ids] = True
                     logger.debug("t=%.1f: anchor on %d re-found landmarks moved the pose %s m and %d tracked "
                                  "landmarks with it", frame.t_s, len(found_ids), np.round(delta.t, 3),
@@ -1080,11 +1119,18 @@ class DroneLocalizer:
                             self.flow_filter.map_from_flow()
                         tracks.landmark[gi] = ids
                         new_xyz, new_rgb = Xg, np.asarray(rgb, np.uint8)
+                        if ref_pose is self._kf_pose and self.ba_window.frames \
+                                and self.ba_window.frames[-1].t_s == self._kf_t_s:
+                            self.ba_window.add_to_newest(ids, ref_px[gi])  # the previous keyframe saw them too
             # re-found landmarks become tracks (KLT follows them from now on)
             if len(found_ids):
                 tracks.add(found_px.astype(np.float32), found_ids)
                 tracks.kf_px[-len(found_ids):] = found_px.astype(np.float32)
-            self._kf_pose = T_tri
+            if c.local_ba.enabled and self.landmarks.n:
+                if T_vis is None:  # not placed on the map: the window's poses would not fit it
+                    self.ba_window.clear()
+                T_tri = self._adjust_window(T_tri, frame.t_s)
+            self._kf_pose, self._kf_t_s = T_tri, frame.t_s
         lm_sel = np.flatnonzero(tracks.landmark >= 0)
         if self._p_prev is not None:
             self.path_m += float(np.linalg.norm(T.t - self._p_prev))
@@ -1114,6 +1160,8 @@ class DroneLocalizer:
             "flow_scale_fixes": int(self.flow_filter.n_flow_fixes),
             "landmarks": int(self.landmarks.n),
             "landmarks_retriangulated": int(self.n_retriangulated),
+            "window_adjustments": int(self.ba_window.n_adjustments),
+            "window_adjustments_refused": int(self.ba_window.n_refused),
         }
 
     def position_std_m(self) -> float:
