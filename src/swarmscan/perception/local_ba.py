@@ -201,14 +201,17 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     per_kf = 6 if c.optimize_rotation else 3
     n_pose = per_kf * n_free_kf
 
-    def residuals(x: np.ndarray) -> np.ndarray:
+    def camera_points(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every observation's landmark in its keyframe's camera frame (N, 3), and that keyframe's R_world_cam."""
         R_free, c_free = _poses_from(x[:n_pose], R0[n_fixed:], c0[n_fixed:])
-        R = np.concatenate([R0[:n_fixed], R_free])
+        R = np.concatenate([R0[:n_fixed], R_free])[kf_idx]
         cc = np.concatenate([c0[:n_fixed], c_free])
         X = X_const.copy()
         X[is_free] = x[n_pose:].reshape(-1, 3)[lm_col[is_free]]
-        d = X - cc[kf_idx]
-        p_cam = np.einsum("nji,nj->ni", R[kf_idx], d)  # R^T (X - c)
+        return np.einsum("nji,nj->ni", R, X - cc[kf_idx]), R  # R^T (X - c)
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        p_cam, _ = camera_points(x)
         z = np.maximum(p_cam[:, 2], 0.05)
         u = K.fx * p_cam[:, 0] / z + K.cx
         v = K.fy * p_cam[:, 1] / z + K.cy
@@ -221,9 +224,10 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     c_pose = (np.repeat(per_kf * (kf_idx[moving] - n_fixed), 2)[:, None] + np.arange(per_kf)).ravel()
     r_lm = np.repeat(obs_rows.reshape(-1, 2)[is_free].ravel(), 3)
     c_lm = (n_pose + np.repeat(3 * lm_col[is_free], 2)[:, None] + np.arange(3)).ravel()
-    sparsity = coo_matrix((np.ones(r_pose.size + r_lm.size, np.uint8),
-                           (np.concatenate([r_pose, r_lm]), np.concatenate([c_pose, c_lm]))),
-                          shape=(2 * n_obs, n_pose + 3 * free_ids.size)).tocsr()
+    rows = np.concatenate([r_pose, r_lm])
+    cols = np.concatenate([c_pose, c_lm])
+    shape = (2 * n_obs, n_pose + 3 * free_ids.size)
+    sparsity = coo_matrix((np.ones(rows.size, np.uint8), (rows, cols)), shape=shape).tocsr()
     x0 = np.concatenate([np.zeros(n_pose), landmarks_xyz[free_ids].ravel()])
     r0 = residuals(x0)
     weight = np.ones(2 * n_obs)  # 0: an observation dropped after the first solve
@@ -231,14 +235,31 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     def weighted(x: np.ndarray) -> np.ndarray:
         return weight * residuals(x)
 
+    def jacobian(x: np.ndarray):
+        """The centres' and landmarks' derivatives in closed form: a pixel moves with the landmark by
+        d(u, v)/d(p_cam) R^T and with the keyframe's centre by minus that (finite differences cost ~20 evaluations
+        of the residuals per iteration)."""
+        p_cam, R = camera_points(x)
+        z = np.maximum(p_cam[:, 2], 0.05)
+        A = np.zeros((n_obs, 2, 3))
+        A[:, 0, 0] = K.fx / z
+        A[:, 0, 2] = -K.fx * p_cam[:, 0] / z ** 2
+        A[:, 1, 1] = K.fy / z
+        A[:, 1, 2] = -K.fy * p_cam[:, 1] / z ** 2
+        J = np.einsum("nki,nmi->nkm", A, R) * weight.reshape(-1, 2)[:, :, None]  # d(u, v)/dX = A R^T
+        values = np.concatenate([-J[moving].ravel(), J[is_free].ravel()])
+        return coo_matrix((values, (rows, cols)), shape=shape).tocsr()
+
+    jac = "2-point" if c.optimize_rotation else jacobian
     try:
-        sol = least_squares(weighted, x0, jac_sparsity=sparsity, loss=c.loss, f_scale=c.robust_px,
-                            method="trf", x_scale="jac", max_nfev=c.max_evaluations, tr_solver="lsmr")
+        sol = least_squares(weighted, x0, jac=jac, jac_sparsity=sparsity if c.optimize_rotation else None,
+                            loss=c.loss, f_scale=c.robust_px, method="trf", x_scale="jac",
+                            max_nfev=c.max_evaluations, tr_solver="lsmr")
         off = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1) > c.outlier_px
         if c.loss == "linear" and np.any(off):
             weight = np.repeat(np.where(off, 0.0, 1.0), 2)
-            sol = least_squares(weighted, sol.x, jac_sparsity=sparsity, method="trf", x_scale="jac",
-                                max_nfev=c.max_evaluations, tr_solver="lsmr")
+            sol = least_squares(weighted, sol.x, jac=jac, jac_sparsity=sparsity if c.optimize_rotation else None,
+                                method="trf", x_scale="jac", max_nfev=c.max_evaluations, tr_solver="lsmr")
     except (ValueError, np.linalg.LinAlgError) as exc:  # degenerate window
         logger.debug("window adjustment failed: %s", exc)
         window.n_refused += 1
