@@ -89,7 +89,8 @@ class FlowScaleConfig:
     first row's windows, which see only the triangulation's error (the bootstrap map is off by 2-3 %, the flow by
     its own error, which the map shares), put most of it into the flow's scale: on a paper flight one drone's
     flow scale was learnt 2.3 % low on its first row from a flow right to 0.05 %, the climbs pulled it back only
-    to -1.2 % over the facade, and the windows kept the map ~1.5 % too large against the barometer all the way up."""
+    to -1.2 % over the facade, and the windows kept the map ~1.5 % too large against the barometer all the way up.
+    Off: replayed on the paper scenario's first 200 s, seed 7 MAE 0.440 -> 0.417 m, seed 42 0.350 -> 0.421 m."""
     fix_baseline_m: float = 15.0
     """Two absolute fixes of the camera (surveyed targets) this far apart horizontally, or farther, measure the
     flow's scale directly: the raw flow integrated between them against the fixes' displacement, metres

@@ -67,7 +67,9 @@ class TargetConfig:
     calibrate_flow_scale: bool = False
     """Fixes also measure the drone's optical-flow scale: the raw flow integrated between two fixes far enough
     apart against their displacement (:meth:`DroneLocalizer.calibrate_flow_on_fix`). The map's horizontal scale
-    follows the flow's learnt scale, off by 0.5-1 % after the climbs."""
+    follows the flow's learnt scale, off by 0.5-1 % after the climbs. Off: flown on paper-targets, seed 42 0.345 /
+    0.414 / 0.397 -> 0.380 / 0.282 / 0.278 m, seed 7 0.286 / 0.265 / 0.240 -> 0.209 / 0.422 / 0.330 m (two such
+    pairs of fixes per drone)."""
     scale_window_s: float = 0.0
     """With ``observe_map_scale``: only the landmarks tracked now or created within this long are rescaled, seconds
     (0: the whole piece of map being tracked). 10 s, flown: seed 42 the same as the whole piece to the digit, seed
