@@ -41,7 +41,7 @@ class LocalBAConfig:
 
     enabled: bool = False
     """Run it after every keyframe. Off: flown on the six paper-targets seeds the mean MAE went 0.313 -> 0.315 m
-    (eight drones better, eight worse), at 1.8-3.5 times the localizer's time."""
+    (eight drones better, eight worse), at 1.8-4 times the localizer's time."""
     window_keyframes: int = 8
     """Keyframes in the window (the newest ones), the fixed ones included."""
     fixed_keyframes: int = 2
