@@ -80,3 +80,26 @@ def test_constant_landmarks_stay_and_a_wild_adjustment_is_refused():
 def test_bad_window_settings_are_config_errors(kw):
     with pytest.raises(ConfigError):
         LocalBAConfig(**kw)
+
+
+def test_the_closed_form_derivatives_agree_with_finite_differences(monkeypatch):
+    """The centres' and landmarks' derivatives are written out (finite differences cost ~20 residual evaluations an
+    iteration): at the solver's start they must be what differencing the residuals gives."""
+    from scipy.optimize import least_squares
+    from scipy.optimize._numdiff import approx_derivative
+
+    import swarmscan.perception.local_ba as local_ba
+
+    checked = []
+
+    def checking(fun, x0, **kw):
+        if not checked:
+            J = kw["jac"](x0).toarray()
+            J_fd = approx_derivative(fun, x0, method="3-point")
+            checked.append(float(np.max(np.abs(J - J_fd)) / np.max(np.abs(J_fd))))
+        return least_squares(fun, x0, **kw)
+
+    monkeypatch.setattr(local_ba, "least_squares", checking)
+    window, c_true, X_true, X_est = _scene(np.random.default_rng(4), rot_deg=0.0)
+    assert adjust_window(window, X_est, np.zeros(len(X_est), bool), K) is not None
+    assert checked and checked[0] < 1e-5

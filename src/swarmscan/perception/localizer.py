@@ -826,7 +826,7 @@ class DroneLocalizer:
 
         Why: the flow windows and the climbs learn the flow's scale only to ~0.5-1 % (the barometer's drift over each
         climb), and the map's horizontal scale follows it (the paper-targets flights' error along each row grew at
-        about the flow scale's own error, with its sign, for every drone). Two fixes 20 m apart measure it to ~0.5 %,
+        about the flow scale's own error, with its sign, for every drone). Two fixes 20 m apart measure it to ~0.5-1 %,
         independently of the map and of this drone's frame error. Returns whether the filter took a measurement
         (None: no earlier fix far enough yet; the first such fix is kept as the reference)."""
         fc = self.config.flow_scale
