@@ -103,3 +103,20 @@ def test_the_closed_form_derivatives_agree_with_finite_differences(monkeypatch):
     window, c_true, X_true, X_est = _scene(np.random.default_rng(4), rot_deg=0.0)
     assert adjust_window(window, X_est, np.zeros(len(X_est), bool), K) is not None
     assert checked and checked[0] < 1e-5
+
+
+def test_a_mistrack_is_dropped_from_the_window_and_does_not_pull():
+    """Plain squares: an observation 25 px off (a mistrack that passed the outlier tests) is dropped after the
+    first solve, the window is solved again without it, and the window forgets it."""
+    window, c_true, X_true, X_est = _scene(np.random.default_rng(5), rot_deg=0.0)
+    f = window.frames[5]
+    bad_id = int(f.landmark_ids[0])
+    f.px[0] += 25.0
+    seen_by = [j for j, g in enumerate(window.frames) if j != 5 and bad_id in g.landmark_ids.tolist()]
+    assert len(seen_by) >= 1
+    res = adjust_window(window, X_est, np.zeros(len(X_est), bool), K)
+    assert res is not None
+    assert bad_id not in window.frames[5].landmark_ids.tolist()
+    assert all(bad_id in window.frames[j].landmark_ids.tolist() for j in seen_by)  # its other sightings stay
+    after = np.linalg.norm(np.stack([p.t for p in res.poses]) - c_true, axis=1)
+    assert after[2:].mean() < 0.01

@@ -228,7 +228,6 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     rows = np.concatenate([r_pose, r_lm])
     cols = np.concatenate([c_pose, c_lm])
     shape = (2 * n_obs, n_pose + 3 * free_ids.size)
-    sparsity = coo_matrix((np.ones(rows.size, np.uint8), (rows, cols)), shape=shape).tocsr()
     x0 = np.concatenate([np.zeros(n_pose), landmarks_xyz[free_ids].ravel()])
     r0 = residuals(x0)
     weight = np.ones(2 * n_obs)  # 0: an observation dropped after the first solve
@@ -251,16 +250,25 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
         values = np.concatenate([-J[moving].ravel(), J[is_free].ravel()])
         return coo_matrix((values, (rows, cols)), shape=shape).tocsr()
 
-    jac = "2-point" if c.optimize_rotation else jacobian
+    if c.optimize_rotation:  # finite differences over the same pattern (the rotations' derivatives are not written)
+        jac = dict(jac="2-point", jac_sparsity=coo_matrix((np.ones(rows.size, np.uint8), (rows, cols)),
+                                                          shape=shape).tocsr())
+    else:
+        jac = dict(jac=jacobian)
     try:
-        sol = least_squares(weighted, x0, jac=jac, jac_sparsity=sparsity if c.optimize_rotation else None,
-                            loss=c.loss, f_scale=c.robust_px, method="trf", x_scale="jac",
+        sol = least_squares(weighted, x0, **jac, loss=c.loss, f_scale=c.robust_px, method="trf", x_scale="jac",
                             max_nfev=c.max_evaluations, tr_solver="lsmr")
-        off = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1) > c.outlier_px
-        if c.loss == "linear" and np.any(off):
-            weight = np.repeat(np.where(off, 0.0, 1.0), 2)
-            sol = least_squares(weighted, sol.x, jac=jac, jac_sparsity=sparsity if c.optimize_rotation else None,
-                                method="trf", x_scale="jac", max_nfev=c.max_evaluations, tr_solver="lsmr")
+        err0 = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1)
+        # plain squares share a mistrack's error among all of its landmark's sightings: drop only the worst one
+        # of each landmark (dropping every sighting beyond the limit lost the landmark and kept its bad position)
+        order = np.argsort(-err0, kind="stable")
+        _, first = np.unique(lm[order], return_index=True)
+        worst = order[first]
+        drop = worst[err0[worst] > c.outlier_px]
+        if c.loss == "linear" and drop.size:
+            weight[np.concatenate([2 * drop, 2 * drop + 1])] = 0.0
+            sol = least_squares(weighted, sol.x, **jac, method="trf", x_scale="jac", max_nfev=c.max_evaluations,
+                                tr_solver="lsmr")
     except (ValueError, np.linalg.LinAlgError) as exc:  # degenerate window
         logger.debug("window adjustment failed: %s", exc)
         window.n_refused += 1
@@ -276,14 +284,18 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
         window.n_refused += 1
         return None
     poses = [f.T_world_cam for f in frames[:n_fixed]] + [Pose(R_free[j], c_free[j]) for j in range(n_free_kf)]
-    result = AdjustmentResult(poses, free_ids, sol.x[n_pose:].reshape(-1, 3), float(np.sqrt(np.mean(r0 ** 2))),
-                              float(np.sqrt(np.mean(sol.fun ** 2))), n_obs)
+    # a landmark left with fewer than two sightings in the solve is not told by it: its position stays
+    used = weight[::2] > 0
+    told = np.bincount(lm_col[is_free & used], minlength=free_ids.size) >= 2
+    result = AdjustmentResult(poses, free_ids[told], sol.x[n_pose:].reshape(-1, 3)[told],
+                              float(np.sqrt(np.mean(r0 ** 2))), float(np.sqrt(np.mean(sol.fun ** 2))), n_obs)
     # the window takes the adjusted poses and forgets the observations that still do not fit (mistracks)
-    bad = {(int(j), int(i)) for j, i in zip(kf_idx[err > c.outlier_px], lm[err > c.outlier_px], strict=True)}
+    bad = err > c.outlier_px
     for j, f in enumerate(frames):
         f.T_world_cam = poses[j]
-        if bad:
-            keep = np.array([(j, int(i)) not in bad for i in f.landmark_ids], bool)
+        gone = lm[bad & (kf_idx == j)]
+        if gone.size:
+            keep = ~np.isin(f.landmark_ids, gone)
             f.landmark_ids, f.px = f.landmark_ids[keep], f.px[keep]
     window.n_adjustments += 1
     return result
