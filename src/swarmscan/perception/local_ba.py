@@ -66,9 +66,11 @@ class LocalBAConfig:
     optimize_rotation: bool = False
     """Adjust the keyframes' orientations too. False: their centres only, the orientations kept as the localizer
     estimated them (PnP blended with the IMU's prediction, ``rotation_lowpass_s``): every next frame's PnP solves
-    for its position under that blended orientation, so landmarks adjusted under other orientations put it off
-    (replayed with the orientations free, seed 42's d0 keyframes were moved 1-3 cm back along the row at every
-    keyframe and the drift reached 2.8 m in 200 s)."""
+    for its position under that blended orientation, so landmarks adjusted under other orientations put it off.
+    Replayed on seed 42's d0, first 200 s (``bench/bench_localizer_replay.py replay DIR --variant
+    "local_ba.enabled=true local_ba.optimize_rotation=true"``): MAE 0.501 m, drift 0.86 m, against 0.349 and 0.41 m
+    with the centres only (0.373 and 0.37 m without the adjustment); with ``loss=huber`` too 0.372 and 0.31 m at
+    2.5 times the time. (A first version, Huber and no refusal on the median error, drifted 2.8 m.)"""
     move_filter: bool = True
     """Move the filter's position with the newest keyframe's correction (as an anchor does), so the pose follows
     the refined map at once rather than over the next frames' PnP."""
