@@ -51,8 +51,14 @@ class RunFolder:
         return self.root / "trajectories"
 
     def trajectory(self, drone_id: str, kind: str) -> Path:
-        """TUM trajectory of a drone; ``kind`` is ``est`` or ``gt``."""
+        """TUM trajectory of a drone; ``kind`` is ``est`` (as estimated in flight), ``gt`` (the simulator's truth) or
+        ``smoothed`` (smoothed after the flight on its target sightings, ``swarmscan smooth``)."""
         return self.trajectories / f"{drone_id}.{kind}.tum"
+
+    @property
+    def corrections(self) -> Path:
+        """What corrected each drone's estimate in flight (target sightings, frame shifts), for the smoother."""
+        return self.trajectories / "corrections.json"
 
     @property
     def targets(self) -> Path:

@@ -136,6 +136,22 @@ def test_a_drone_that_sees_the_targets_takes_its_frame_to_the_world_and_the_othe
     assert h["target_observations"] == cons.n_target_observations and h["target_refused"] == 0
 
 
+def test_the_sightings_and_the_shifts_taken_are_kept_for_after_the_flight():
+    e0, e1 = np.array([0.25, -0.3, 0.05]), np.array([-0.2, 0.35, -0.05])
+    locs, cons, _ = _fly([e0, e1], lambda k, ids: ids, targets=True, t_end_s=30.0)
+    rec = cons.corrections()
+    seen = rec["d0"].target_sightings
+    assert len(seen) >= cons.n_target_observations and not rec["d1"].target_sightings  # d1 never sees them
+    first = seen[0]  # where the targets put the camera, and where the drone thought it was, placement and all
+    assert np.allclose(first.position_world_m, locs["d0"].p_true) and np.allclose(first.estimate_world_m,
+                                                                                  locs["d0"].p_true + e0)
+    for d, e in (("d0", e0), ("d1", e1)):  # each shift as its localizer took it: together its whole correction
+        shifts = rec[d].frame_shifts
+        assert len(shifts) == len(locs[d].shifts) > 0
+        assert np.allclose(sum(s for _, s in shifts), locs[d].e - e)
+        assert all(t1 >= t0 for (t0, _), (t1, _) in zip(shifts, shifts[1:], strict=False))
+
+
 def test_one_drone_alone_is_corrected_by_the_targets():
     e0 = np.array([0.4, 0.2, -0.1])
     locs, cons, _ = _fly([e0], lambda k, ids: ids, targets=True)

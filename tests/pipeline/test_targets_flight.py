@@ -1,6 +1,7 @@
 """Surveyed targets in a closed-loop flight: the drone's hand-placement error, which nothing on board observes, is
 gone after its first sighting of a target pair (``small``, one drone badly placed, the first 20 s of its flight:
-seen at 4 s; under 8 cm from 5 to 9 s, where without the survey they stay near the placement's 0.5 m)."""
+seen at 4 s; under 8 cm from 5 to 9 s, where without the survey they stay near the placement's 0.5 m); smoothed
+after the flight, also before it."""
 
 import json
 from dataclasses import replace
@@ -21,8 +22,8 @@ _SCENARIO = {
 }
 
 
-def _mean_error(out, t0_s, t1_s):
-    est = np.loadtxt(out / "trajectories" / "d0.est.tum")
+def _mean_error(out, t0_s, t1_s, kind="est"):
+    est = np.loadtxt(out / "trajectories" / f"d0.{kind}.tum")
     gt = np.loadtxt(out / "trajectories" / "d0.gt.tum")
     k = np.searchsorted(gt[:, 0], est[:, 0]).clip(0, len(gt) - 1)
     err = np.linalg.norm(est[:, 1:4] - gt[k, 1:4], axis=1)
@@ -56,3 +57,32 @@ def test_the_center_is_handed_the_survey_and_nothing_else(flights):
     assert sorted(t["id"] for t in survey["targets"]) == [0, 1]
     assert set(survey) == {"dictionary", "targets"} and set(survey["targets"][0]) == {"id", "corners_m"}
     assert not (flights[False] / "targets.json").exists()
+
+
+def test_after_the_flight_the_sightings_also_correct_what_came_before_them(flights):
+    on, off = flights[True], flights[False]
+    rec = json.loads((on / "trajectories" / "corrections.json").read_text())["drones"]["d0"]
+    first_s, shifted_s = rec["target_sightings"][0]["t_s"], rec["frame_shifts"][0]["t_s"]
+    assert len(rec["target_sightings"]) >= 3 and first_s < shifted_s < 6.0
+    sm = json.loads((on / "metrics.json").read_text())["smoothing"]["d0"]
+    assert sm["sightings_used"] >= 3 and sm["mae_m"] < sm["est_mae_m"]
+    # in flight the first sighting corrects the estimate only once its shift is taken (a second later, the
+    # consensus's lag): until then it keeps the placement's error; smoothed, it does not
+    assert _mean_error(on, 0.0, shifted_s - 0.1) > 0.3
+    assert _mean_error(on, 0.0, shifted_s - 0.1, kind="smoothed") < 0.12
+    assert not (off / "trajectories" / "corrections.json").exists()
+    assert "smoothing" not in json.loads((off / "metrics.json").read_text())
+
+
+def test_the_smooth_command_reruns_it_and_says_when_it_cannot(flights, capsys):
+    from swarmscan.cli.main import main
+
+    on, off = flights[True], flights[False]
+    (on / "trajectories" / "d0.smoothed.tum").unlink()
+    assert main(["-q", "smooth", str(on)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("d0: ") and "target sightings" in out and (on / "trajectories" / "d0.smoothed.tum").exists()
+    assert main(["-q", "smooth", str(off)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "corrections.json not found" in err
+    assert not (off / "trajectories" / "d0.smoothed.tum").exists()

@@ -191,3 +191,32 @@ def test_fusion_merging_rows_midway_changes_nothing():
     assert len(a[0]) > 100
     for x, y in zip(a, b, strict=True):
         assert np.allclose(x, y)
+
+
+def test_a_run_folders_smoothed_trajectory_gives_the_priors_positions(tmp_path):
+    from dataclasses import replace
+
+    from swarmscan.center.store import FrameStore
+    from swarmscan.recon.config import ReconConfig
+    from swarmscan.recon.inputs import load_run_folder
+    from swarmscan.run_folder import RunFolder
+    from swarmscan.trajectory_file import write_tum
+
+    run = RunFolder(tmp_path).ensure()
+    store = FrameStore(run.frames_db)
+    rng = np.random.default_rng(0)
+    small = CameraIntrinsics.from_fov(64, 48, np.radians(70))
+    flown = [Pose.from_yaw_pitch([float(k), -5.0, 2.0], np.pi / 2, 0.0) for k in range(4)]
+    for k, T in enumerate(flown):
+        store.add("d0", k, 0.2 * k, rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), T, small, pos_std_m=0.3)
+    store.close()
+    # the smoothed trajectory has every frame the drone saw (more than it stored), 0.25 m higher
+    t_all = np.arange(0.0, 0.7, 0.1)
+    write_tum(run.trajectory("d0", "smoothed"), t_all,
+              [Pose(flown[0].R, [t / 0.2, -5.0, 2.25]) for t in t_all])
+    cfg = replace(ReconConfig(), min_images=2)
+    priors = [r.T_world_cam_prior for r in load_run_folder(tmp_path, cfg).records]
+    assert np.allclose([T.t[2] for T in priors], 2.25) and np.allclose([T.t[0] for T in priors], [0, 1, 2, 3])
+    assert all(np.allclose(T.R, F.R) for T, F in zip(priors, flown, strict=True))  # the orientations stay
+    plain = replace(cfg, mapping=replace(cfg.mapping, smoothed_priors=False))
+    assert np.allclose([r.T_world_cam_prior.t[2] for r in load_run_folder(tmp_path, plain).records], 2.0)

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmscan.errors import ConfigError
+from swarmscan.perception.corrections import DroneCorrections, TargetSighting
 from swarmscan.perception.landmarks import LandmarkStore
 from swarmscan.perception.targets import TargetConfig, TargetLocator
 
@@ -161,6 +162,8 @@ class _Drone:
     n_scale_fixes: int = 0  # times the targets' measurement of its map's scale rescaled its map
     n_flow_fixes: int = 0  # times two of its fixes measured its flow's scale
     last_height_s: float = -np.inf
+    sightings: list[TargetSighting] = field(default_factory=list)
+    taken: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (frame time it was taken at, shift)
 
 
 def _copy_recent(store: LandmarkStore, t0_s: float, t1_s: float) -> LandmarkStore:
@@ -208,6 +211,7 @@ class MapConsensus:
             dr.applied += len(due)
         for s in due:
             dr.localizer.shift_frame(s)
+            dr.taken.append((float(t_s), np.asarray(s, float).copy()))
 
     def after_update(self, drone_id: str, estimate, t_s: float) -> None:
         """Publish this drone's recent landmarks when due, and on keyframes look for the others' in its image."""
@@ -235,6 +239,9 @@ class MapConsensus:
             fix = self.targets.locate(gray, estimate.T_world_cam)
             if fix is not None:
                 dr.last_target_s = t_s
+                dr.sightings.append(TargetSighting(float(t_s), fix.T_world_cam.t.copy(),
+                                                   np.asarray(estimate.T_world_cam.t, float).copy(),
+                                                   tuple(int(i) for i in fix.ids), float(fix.rms_px)))
                 obs = _Observation(t_s, dr.index, -1, fix.T_world_cam.t - estimate.T_world_cam.t, t_s, len(fix.ids))
                 with self._lock:
                     self._queue.append(obs)
@@ -376,6 +383,11 @@ class MapConsensus:
     @property
     def n_target_observations(self) -> int:
         return self._used["target"]
+
+    def corrections(self) -> dict[str, DroneCorrections]:
+        """Per drone, what corrected its frame during the flight (for a smoother after it)."""
+        return {d: DroneCorrections(list(self._drones[d].sightings),
+                                    [(t, s.copy()) for t, s in self._drones[d].taken]) for d in self.ids}
 
     def health(self) -> dict:
         """Observations used and refused, and each drone's total shift (for the run's metrics)."""

@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "swarmscan.cli.plan_cmd",
     "swarmscan.cli.render_cmd",
     "swarmscan.cli.simulate_cmd",
+    "swarmscan.cli.smooth_cmd",
     "swarmscan.cli.reconstruct_cmd",
     "swarmscan.cli.evaluate_cmd",
     "swarmscan.cli.report_cmd",

@@ -1,6 +1,7 @@
-"""Trajectory files and errors: TUM format (what evo reads) and the paper's Table 1 statistics.
+"""Trajectory errors: the paper's Table 1 statistics (the TUM files themselves: :mod:`swarmscan.trajectory_file`,
+re-exported here).
 
-``write_tum(path, t_s, poses)`` and ``trajectory_errors(est, gt)`` are the two calls other parts need;
+``trajectory_errors(est, gt)`` is the call other parts need;
 ``run_trajectory_errors(run)`` evaluates every drone of a run folder. Errors are camera/drone position
 errors after associating the two trajectories by time stamp and an optional alignment: ``none`` (the
 estimate is judged in the mission frame, as the drones used it), ``origin`` (the estimate shifted so that its
@@ -18,65 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from swarmscan.errors import InputDataError
-from swarmscan.geometry import Pose, umeyama
-from swarmscan.run_folder import atomic_write_text
+from swarmscan.geometry import umeyama
+from swarmscan.trajectory_file import Trajectory, read_tum, write_tum
+
+__all__ = ["Trajectory", "associate", "read_tum", "run_trajectory_errors", "trajectory_errors", "write_tum"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Trajectory:
-    """Time-stamped poses: ``t_s`` (N,) seconds and ``poses`` N T_world_body (or T_world_cam)."""
-
-    t_s: np.ndarray
-    """Time stamps, seconds, increasing."""
-    poses: list[Pose]
-    """One pose per time stamp."""
-
-    @property
-    def positions(self) -> np.ndarray:
-        """(N, 3) positions, metres."""
-        return np.array([p.t for p in self.poses]).reshape(-1, 3)
-
-
-def write_tum(path: Path, t_s, poses: list[Pose]) -> None:
-    """Write a TUM trajectory ``t x y z qx qy qz qw`` (one pose a line), atomically.
-
-    Args:
-        path: output file, e.g. ``RunFolder.trajectory(drone, "est")``.
-        t_s: (N,) time stamps in seconds.
-        poses: N poses (``Pose``), e.g. T_world_cam.
-    """
-    t = np.asarray(t_s, float).reshape(-1)
-    if len(t) != len(poses):
-        raise ValueError(f"write_tum: {len(t)} time stamps for {len(poses)} poses")
-    lines = ["# timestamp tx ty tz qx qy qz qw"]
-    for ti, p in zip(t, poses, strict=True):
-        q = p.quat_xyzw
-        lines.append(f"{ti:.6f} " + " ".join(f"{v:.6f}" for v in p.t) + " " + " ".join(f"{v:.9f}" for v in q))
-    atomic_write_text(Path(path), "\n".join(lines) + "\n")
-
-
-def read_tum(path: Path) -> Trajectory:
-    """Read a TUM trajectory (comments with '#', blank lines ignored)."""
-    path = Path(path)
-    if not path.exists():
-        raise InputDataError(f"no trajectory file {path}")
-    rows = []
-    for k, line in enumerate(path.read_text().splitlines()):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        parts = s.replace(",", " ").split()
-        if len(parts) != 8:
-            raise InputDataError(f"{path}:{k + 1}: a TUM line has 8 numbers (t x y z qx qy qz qw), got {len(parts)}")
-        try:
-            rows.append([float(v) for v in parts])
-        except ValueError:
-            raise InputDataError(f"{path}:{k + 1}: not a number in '{s}'") from None
-    a = np.array(rows, float).reshape(-1, 8)
-    poses = [Pose.from_quat_xyzw(r[1:4], r[4:8]) for r in a]
-    return Trajectory(a[:, 0], poses)
 
 
 def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt_s: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
@@ -154,16 +102,17 @@ def trajectory_errors(est, gt, align: str = "none", max_dt_s: float = 0.02) -> d
     return out
 
 
-def run_trajectory_errors(run_root: Path, align: str = "none") -> dict[str, dict]:
-    """Errors of every drone with both ``trajectories/<drone>.est.tum`` and ``.gt.tum`` in a run folder."""
+def run_trajectory_errors(run_root: Path, align: str = "none", kind: str = "est") -> dict[str, dict]:
+    """Errors of every drone with both ``trajectories/<drone>.<kind>.tum`` (``est`` or ``smoothed``) and ``.gt.tum``
+    in a run folder."""
     from swarmscan.run_folder import RunFolder
 
     rf = RunFolder(Path(run_root))
     out: dict[str, dict] = {}
     if not rf.trajectories.is_dir():
         return out
-    for est_path in sorted(rf.trajectories.glob("*.est.tum")):
-        drone = est_path.name[: -len(".est.tum")]
+    for est_path in sorted(rf.trajectories.glob(f"*.{kind}.tum")):
+        drone = est_path.name[: -len(f".{kind}.tum")]
         gt_path = rf.trajectory(drone, "gt")
         if gt_path.exists():
             try:

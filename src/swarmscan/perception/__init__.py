@@ -10,4 +10,5 @@ the simulator (tests/perception/test_no_ground_truth.py checks it). Modules are 
 * :mod:`.online_map` — :class:`OnlineMap`, voxel-filtered points of every drone, PLY
 * :mod:`.wall_distance` — :func:`estimate_wall_distance`
 * :mod:`.edges` — :func:`detect_vertical_border`, :func:`detect_roof_line`
+* :mod:`.smoother` — :func:`smooth_trajectory`, after the flight, on the sightings recorded in :mod:`.corrections`
 """

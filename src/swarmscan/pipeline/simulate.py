@@ -19,6 +19,7 @@ from swarmscan.center.events import EventLog
 from swarmscan.center.runner import CenterConfig, MissionResult, MissionRunner
 from swarmscan.center.store import FrameStore
 from swarmscan.geometry import Pose
+from swarmscan.perception.corrections import save_corrections
 from swarmscan.perception.localizer import LocalizerConfig
 from swarmscan.run_folder import RunFolder, atomic_write_bytes, atomic_write_text, merge_metrics
 
@@ -140,6 +141,7 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
 
     survey = None
     run.targets.unlink(missing_ok=True)
+    run.corrections.unlink(missing_ok=True)
     if world.targets and opts.use_targets:  # what the surveyor hands over, read back as a user's file would be
         atomic_write_text(run.targets, json.dumps(world.target_survey().to_dict(), indent=1) + "\n")
         survey = load_survey(run.targets)
@@ -158,6 +160,12 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
                   {d: loc.health() for d, loc in localizers.items() if callable(getattr(loc, "health", None))})
     if runner.consensus is not None:
         merge_metrics(run.metrics, "consensus", runner.consensus.health())
+        corrections = runner.consensus.corrections()
+        save_corrections(run.corrections, corrections)
+        if any(c.target_sightings for c in corrections.values()):
+            from swarmscan.pipeline.smooth import smooth_run
+
+            flight["smoothing"] = smooth_run(run.root)
     return flight
 
 
@@ -225,6 +233,10 @@ def table1(flight: dict) -> str:
         ("Hovered for separation / timetable, s",
          [f"{ds[d].get('held_s', 0.0):.1f} / {ds[d].get('waited_s', 0.0):.1f}" for d in ids]),
     ]
+    sm = flight.get("smoothing") or {}
+    if all("mae_m" in sm.get(d, {}) for d in ids) and sm:
+        rows.append(("Smoothed after the flight: MAE / max, m", [f"{sm[d]['mae_m']:.3f} / {sm[d]['max_m']:.3f}"
+                                                                for d in ids]))
     w0 = max(len(r[0]) for r in rows)
     w = max(14, *(len(c) for r in rows for c in r[1]))
     lines = [" " * w0 + "  " + "  ".join(f"{d:>{w}}" for d in ids)]

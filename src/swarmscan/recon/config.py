@@ -103,6 +103,10 @@ class MappingConfig:
     """``auto`` also tries the global mapper when incremental mapping registers less than this fraction."""
     use_pose_priors: bool = True
     """Use the drones' estimated positions as priors so the model is metric in the mission frame."""
+    smoothed_priors: bool = True
+    """Take the priors' positions from ``trajectories/<drone>.smoothed.tum`` where a run folder has one (the flight
+    smoothed on all its target sightings, ``swarmscan smooth``: on paper-targets its positions' error is about a
+    third lower than the flight's own, README) rather than from the estimates stored with the images."""
     default_prior_std_m: float = 0.5
     """Prior position standard deviation when the store does not give one, metres."""
     min_prior_std_m: float = 0.25

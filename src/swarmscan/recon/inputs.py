@@ -146,12 +146,44 @@ def load_run_folder(root: Path, cfg: ReconConfig) -> ImageSet:
             pos_std_m=float(f.pos_std_m) if f.pos_std_m is not None else float("nan"),
             drone_id=f.drone_id, seq=int(f.seq), t_s=float(f.t_s)))
     _check_count(len(records), cfg, image_root)
+    if cfg.mapping.smoothed_priors:
+        records = _with_smoothed_centres(root, records)
     n_nopose = sum(r.T_world_cam_prior is None for r in records)
     if n_nopose:
         log.warning("%d of %d frames have no finite estimated pose; pose-guided matching is off", n_nopose,
                     len(records))
     log.info("imported %d frames of %d drones from %s", len(records), len({r.drone_id for r in records}), root)
     return ImageSet(image_root, tuple(records), "run")
+
+
+def _with_smoothed_centres(root: Path, records: list[ImageRecord]) -> list[ImageRecord]:
+    """The records with their prior centres from the drones' smoothed trajectories, where there are any (matched
+    by time; the orientation stays the flight's, as the smoother keeps it)."""
+    from dataclasses import replace
+
+    from swarmscan.run_folder import RunFolder
+    from swarmscan.trajectory_file import read_tum
+
+    run = RunFolder(root)
+    smoothed = {}
+    for d in sorted({r.drone_id for r in records}):
+        path = run.trajectory(d, "smoothed")
+        if path.exists():
+            tr = read_tum(path)
+            smoothed[d] = (tr.t_s, tr.positions)
+    if not smoothed:
+        return records
+    out, n = [], 0
+    for r in records:
+        tr = smoothed.get(r.drone_id)
+        if tr is not None and r.T_world_cam_prior is not None:
+            k = int(np.argmin(np.abs(tr[0] - r.t_s)))
+            if abs(tr[0][k] - r.t_s) < 1e-3:
+                r = replace(r, T_world_cam_prior=Pose(r.T_world_cam_prior.R, tr[1][k]))
+                n += 1
+        out.append(r)
+    log.info("priors of %d of %d images from the smoothed trajectories of %s", n, len(records), ", ".join(smoothed))
+    return out
 
 
 def _exif_focal_px(path: Path, width: int) -> tuple[float | None, str]:
