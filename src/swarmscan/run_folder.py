@@ -52,7 +52,8 @@ class RunFolder:
 
     def trajectory(self, drone_id: str, kind: str) -> Path:
         """TUM trajectory of a drone; ``kind`` is ``est`` (as estimated in flight), ``gt`` (the simulator's truth) or
-        ``smoothed`` (smoothed after the flight on its target sightings, ``swarmscan smooth``)."""
+        ``smoothed`` (smoothed after the flight on its target sightings, ``swarmscan smooth``) or ``photogrammetry``
+        (... and on the georeferenced model's cameras, ``swarmscan smooth --with-model``)."""
         return self.trajectories / f"{drone_id}.{kind}.tum"
 
     @property

@@ -14,6 +14,10 @@ def register(subparsers) -> None:
                     "sightings). Needs trajectories/corrections.json, written by flights with targets.")
     p.add_argument("run", help="run folder of a flight")
     p.add_argument("--sighting-std-m", type=float, help="error of one target sighting per axis, metres")
+    p.add_argument("--with-model", action="store_true",
+                   help="also on the camera centres of the photogrammetry model put on the targets (run swarmscan "
+                        "reconstruct first; writes trajectories/<drone>.photogrammetry.tum)")
+    p.add_argument("--recon", help="folder the reconstruction was written to (default: the run folder)")
     p.set_defaults(func=run)
 
 
@@ -26,6 +30,7 @@ def run(args) -> int:
     config = SmootherConfig()
     if args.sighting_std_m is not None:
         config = replace(config, sighting_std_m=args.sighting_std_m)
-    rows = smooth_run(Path(args.run), config)
+    rows = smooth_run(Path(args.run), config, with_model=args.with_model,
+                      recon_root=Path(args.recon) if args.recon else None)
     sys.stdout.write(smoothing_table(rows) + "\n")
     return 0

@@ -44,6 +44,9 @@ class DroneCorrections:
     frame_shifts: list[tuple[float, np.ndarray]] = field(default_factory=list)
     """(frame time, shift (3,) in metres) for each shift of its frame it took: its estimate jumped by the shift at
     that frame, the drone did not move."""
+    camera_fixes: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    """(frame time, camera centre (3,) in the world frame, metres) of stored images as a photogrammetry model put
+    on the surveyed targets has them (not saved with the flight: added after the reconstruction)."""
 
 
 def save_corrections(path: Path, corrections: dict[str, DroneCorrections]) -> None:

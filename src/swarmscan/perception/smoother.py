@@ -16,10 +16,11 @@ a random drift::
 
 where ``shift`` is a jump of the estimate that was not motion (a frame shift the consensus filter made, recorded
 in ``corrections.json``), ``s`` and ``theta`` are slow random walks, and ``w`` has a variance per metre moved and
-per second. A sighting says ``c_k = z_j - e_j``. Small angles make it linear: one sparse least-squares solve over
-the whole flight (a few thousand frames: 5 unknowns each), the sightings still off by ``outlier_sigma`` after it
-dropped and solved again. The orientations are the flight's (the model observes the heading of the motion, not
-the camera's). Nothing of the truth is read.
+per second. A sighting says ``c_k = z_j - e_j``; so does, after the reconstruction, a stored image's camera centre
+in a photogrammetry model put on the targets (``camera_fixes``: one every few metres, to a few centimetres). Small
+angles make it linear: one sparse least-squares solve over the whole flight (a few thousand frames: 5 unknowns
+each); a fix far from what all the others say is dropped and the flight solved again. The orientations are
+the flight's (the model observes the heading of the motion, not the camera's). Nothing of the truth is read.
 """
 
 from __future__ import annotations
@@ -43,6 +44,9 @@ class SmootherConfig:
 
     sighting_std_m: float = 0.05
     """Error of one target sighting's camera centre, per axis, metres (the targets' PnP at 3-6 m)."""
+    camera_fix_std_m: float = 0.03
+    """Error of one camera centre of a georeferenced photogrammetry model (``DroneCorrections.camera_fixes``), per
+    axis, metres."""
     drift_m_per_sqrt_m: float = 0.01
     """Random part of the estimate's error growth per metre moved, metres per square-root metre."""
     drift_m_per_sqrt_s: float = 0.003
@@ -68,7 +72,7 @@ class SmootherConfig:
     """Most sightings dropped per drone."""
 
     def __post_init__(self) -> None:
-        for name in ("sighting_std_m", "drift_m_per_sqrt_m", "drift_m_per_sqrt_s", "scale_std",
+        for name in ("sighting_std_m", "camera_fix_std_m", "drift_m_per_sqrt_m", "drift_m_per_sqrt_s", "scale_std",
                      "scale_walk_per_sqrt_s", "heading_std_deg", "heading_walk_deg_per_sqrt_s", "start_std_m",
                      "outlier_chi2"):
             if not getattr(self, name) > 0:
@@ -88,9 +92,9 @@ class SmoothedTrajectory:
     heading_error_deg: np.ndarray
     """... and its heading error (N,), degrees."""
     sightings_used: int
-    """Target sightings it rests on."""
+    """Absolute fixes it rests on (target sightings and model cameras)."""
     sightings_dropped: int
-    """Sightings dropped as outliers."""
+    """Fixes dropped as outliers."""
 
 
 def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections: DroneCorrections,
@@ -105,7 +109,7 @@ def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections:
     if n != len(e):
         raise ConfigError(f"smooth_trajectory: {n} times for {len(e)} positions")
     sightings = corrections.target_sightings
-    if n < 2 or not sightings:
+    if n < 2 or not (sightings or corrections.camera_fixes):
         return SmoothedTrajectory(e.copy(), np.zeros(n), np.zeros(n), 0, 0)
     if np.any(np.diff(t) < 0):
         raise ConfigError("smooth_trajectory: the times must not decrease")
@@ -114,16 +118,20 @@ def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections:
         k = _node(t, ts)
         if k > 0:
             shift[k] += s
-    node = np.array([_node(t, s.t_s) for s in sightings])
-    z = np.array([s.position_world_m - s.estimate_world_m for s in sightings])
-    keep = np.ones(len(sightings), bool)
+    # every absolute fix: (frame, its error c = truth - estimate as the fix says, std, what it is)
+    node = np.array([_node(t, s.t_s) for s in sightings] + [_node(t, ts) for ts, _ in corrections.camera_fixes], int)
+    z = np.array([s.position_world_m - s.estimate_world_m for s in sightings]
+                 + [p - e[k] for k, (_, p) in zip(node[len(sightings):], corrections.camera_fixes, strict=True)])
+    std = np.array([c.sighting_std_m] * len(sightings) + [c.camera_fix_std_m] * len(corrections.camera_fixes))
+    what = [f"target sighting at t={s.t_s:.1f} s (markers {s.ids})" for s in sightings] + \
+        [f"model camera at t={ts:.1f} s" for ts, _ in corrections.camera_fixes]
+    keep = np.ones(len(node), bool)
     while True:
-        x, chi2 = _solve(t, e, shift, node, z, keep, c)
+        x, chi2 = _solve(t, e, shift, node, z, std, keep, c)
         worst = int(np.argmax(np.where(keep, chi2, -np.inf)))
         if chi2[worst] <= c.outlier_chi2 or int((~keep).sum()) >= c.max_dropped or keep.sum() <= 1:
             break
-        log.info("smoother: target sighting at t=%.1f s (markers %s) dropped: %.2f m from what the rest say "
-                 "(chi2 %.0f)", sightings[worst].t_s, sightings[worst].ids,
+        log.info("smoother: %s dropped: %.2f m from what the rest say (chi2 %.0f)", what[worst],
                  float(np.linalg.norm(x[0][node[worst]] - z[worst])), chi2[worst])
         keep[worst] = False
     corr, scale, heading = x
@@ -138,10 +146,10 @@ def _node(t: np.ndarray, t_s: float) -> int:
     return k - 1 if k > 0 and t_s - t[k - 1] < t[k] - t_s else k
 
 
-def _solve(t, e, shift, node_all, z_all, keep, c: SmootherConfig):
+def _solve(t, e, shift, node_all, z_all, std_all, keep, c: SmootherConfig):
     """One weighted linear least-squares solve on the kept sightings; returns ((corrections (N, 3), scale (N,),
     heading rad (N,)), each kept sighting's deleted-residual chi-square (the others: 0))."""
-    node, z = node_all[keep], z_all[keep]
+    node, z, wf = node_all[keep], z_all[keep], 1.0 / std_all[keep]
     n = len(t)
     ic = lambda k, a: 3 * k + a  # noqa: E731
     i_s = lambda k: 3 * n + k  # noqa: E731
@@ -175,13 +183,12 @@ def _solve(t, e, shift, node_all, z_all, keep, c: SmootherConfig):
         C.append(np.array([col]))
         V.append(np.array([wt]))
         row += 1
-    wf = 1.0 / c.sighting_std_m
     for j in range(len(node)):
         for a in range(3):
             R.append(np.array([row]))
             C.append(np.array([ic(node[j], a)]))
-            V.append(np.array([wf]))
-            B.append((np.array([row]), np.array([wf * z[j, a]])))
+            V.append(np.array([wf[j]]))
+            B.append((np.array([row]), np.array([wf[j] * z[j, a]])))
             row += 1
     Rr = np.concatenate([np.broadcast_to(np.asarray(r), np.shape(v)) for r, v in zip(R, V, strict=True)])
     Cc = np.concatenate([np.broadcast_to(np.asarray(cc), np.shape(v)) for cc, v in zip(C, V, strict=True)])
@@ -202,7 +209,7 @@ def _solve(t, e, shift, node_all, z_all, keep, c: SmootherConfig):
     chi2 = np.zeros(len(keep))
     for j_all, j in zip(np.flatnonzero(keep), range(len(node)), strict=True):
         m = int(np.searchsorted(nodes, node[j]))
-        P = X[3 * node[j]:3 * node[j] + 3, 3 * m:3 * m + 3] * wf ** 2
-        r = wf * (corr[node[j]] - z[j])
+        P = X[3 * node[j]:3 * node[j] + 3, 3 * m:3 * m + 3] * wf[j] ** 2
+        r = wf[j] * (corr[node[j]] - z[j])
         chi2[j_all] = float(r @ np.linalg.solve(np.eye(3) - P, r))
     return (corr, x[3 * n:4 * n], x[4 * n:5 * n]), chi2

@@ -181,31 +181,36 @@ class TargetLocator:
 
     def locate(self, gray: np.ndarray, T_world_cam_guess: Pose) -> TargetFix | None:
         """The camera's pose from the targets in ``gray``, or None (none in view, none found, or not trusted)."""
-        import cv2
-
         expected = self.in_view(T_world_cam_guess)
         if not expected:
             return None
+        found = {i: px for i, px in self.detect(gray).items() if i in expected}
+        if len(found) < self.config.min_markers:
+            return None
+        used = tuple(found)
+        return self._solve(np.vstack([self._corners[i] for i in used]), np.vstack([found[i] for i in used]), used,
+                           T_world_cam_guess)
+
+    def detect(self, gray: np.ndarray) -> dict[int, np.ndarray]:
+        """The survey's markers found in ``gray`` (id -> its four corners (4, 2), pixels, in the survey's corner
+        order), those smaller than ``min_side_px`` left out; whatever the pose (for a photogrammetry model's
+        images, which have no estimate to decide what to search)."""
+        import cv2
+
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(self._dictionary), params)
         corners, ids, _ = detector.detectMarkers(gray)
         if ids is None:
-            return None
-        c = self.config
-        obj, img, used = [], [], []
+            return {}
+        out: dict[int, np.ndarray] = {}
         for px, i in zip(corners, ids.ravel(), strict=True):
             i = int(i)
             px = px.reshape(4, 2).astype(np.float64)
             side = np.linalg.norm(np.diff(np.vstack([px, px[:1]]), axis=0), axis=1).min()
-            if i not in expected or side < c.min_side_px:
-                continue
-            obj.append(self._corners[i])
-            img.append(px)
-            used.append(i)
-        if len(used) < c.min_markers:
-            return None
-        return self._solve(np.vstack(obj), np.vstack(img), tuple(used), T_world_cam_guess)
+            if i in self._corners and side >= self.config.min_side_px and i not in out:
+                out[i] = px
+        return out
 
     def map_scale(self, fix: TargetFix, T_world_cam_map: Pose, points_map: np.ndarray,
                   points_px: np.ndarray) -> MapScaleMeasurement | None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from swarmscan.errors import ConfigError
+
 
 @dataclass
 class FeatureConfig:
@@ -228,6 +230,31 @@ class MeshConfig:
 
 
 @dataclass
+class GeorefConfig:
+    """Putting the model on the surveyed targets."""
+
+    enabled: bool = True
+    """Georeference on the targets when the run folder has a survey (``targets.json``)."""
+    min_views: int = 2
+    """Registered images a marker's corner must be found in to be triangulated."""
+    max_reprojection_px: float = 2.0
+    """A triangulated corner must reproject within this into every image it was found in, pixels."""
+    min_markers: int = 3
+    """Triangulated markers the similarity needs (and they must not lie on one line)."""
+    max_residual_m: float = 0.10
+    """The corners must fit their surveyed positions within this after the similarity (median), metres, else the
+    model is left as the priors put it."""
+
+    def __post_init__(self) -> None:
+        if self.min_views < 2 or self.min_markers < 3:
+            raise ConfigError(f"georef: min_views must be >= 2 and min_markers >= 3, got {self.min_views}, "
+                              f"{self.min_markers}")
+        if not (self.max_reprojection_px > 0 and self.max_residual_m > 0):
+            raise ConfigError("georef: max_reprojection_px and max_residual_m must be > 0")
+
+
+
+@dataclass
 class ReconConfig:
     """Everything ``reconstruct`` needs; saved next to the outputs."""
 
@@ -237,6 +264,8 @@ class ReconConfig:
     """Pair selection and matching."""
     mapping: MappingConfig = field(default_factory=MappingConfig)
     """Structure from motion."""
+    georef: GeorefConfig = field(default_factory=GeorefConfig)
+    """The model put on the surveyed targets, when the run folder has them."""
     dense: DenseConfig = field(default_factory=DenseConfig)
     """Densification."""
     mesh: MeshConfig = field(default_factory=MeshConfig)

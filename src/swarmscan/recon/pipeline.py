@@ -25,7 +25,7 @@ from swarmscan.run_folder import RunFolder, atomic_write_json, merge_metrics
 
 log = logging.getLogger(__name__)
 
-STAGES = ("import", "features", "matching", "mapping", "export", "dense", "mesh")
+STAGES = ("import", "features", "matching", "mapping", "georeference", "export", "dense", "mesh")
 
 
 @dataclass(frozen=True)
@@ -188,6 +188,14 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
         res = sfm.run_mapping(images(), paths.database, paths.model, cfg)
         return dict(res.__dict__)
 
+    def do_georeference() -> dict:
+        from swarmscan.perception.targets import load_survey
+        from swarmscan.recon.georef import georeference_model
+
+        survey = load_survey(RunFolder(source).targets)
+        return {m.name: dict(georeference_model(m, images().image_root, survey, cfg.georef).__dict__)
+                for m in sfm.model_dirs(paths.out.sparse)}
+
     def do_export() -> dict:
         sfm.export_model(paths.out.sparse, paths.model_text, paths.sparse_ply)
         return {"text_model": str(paths.model_text)}
@@ -221,8 +229,14 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
                "refine": cfg.mapping.refine_intrinsics}),
         Stage("matching", do_matching, after("features"), [paths.database], c["matching"]),
         Stage("mapping", do_mapping, after("matching"), [paths.model], c["mapping"]),
-        Stage("export", do_export, after("mapping"), [paths.model_text, paths.sparse_ply], {}),
     ]
+    georef = cfg.georef.enabled and is_run_folder(source) and RunFolder(source).targets.exists()
+    if georef:
+        stages.append(Stage("georeference", do_georeference,
+                            lambda: [paths.state_dir / "mapping.json", RunFolder(source).targets], [paths.model],
+                            c["georef"]))
+    stages.append(Stage("export", do_export, after("georeference" if georef else "mapping"),
+                        [paths.model_text, paths.sparse_ply], {}))
     if cfg.dense.enabled:
         stages.append(Stage("dense", do_dense, after("export"), [paths.fused], c["dense"]))
         if cfg.mesh.enabled:
