@@ -110,3 +110,20 @@ def test_corrections_round_trip(tmp_path):
     s = back["d0"].target_sightings[0]
     assert s.t_s == 4.2 and s.ids == (0, 1) and np.allclose(s.estimate_world_m, [1.3, -5.1, 2.0])
     assert np.allclose(back["d0"].frame_shifts[0][1], [-0.3, 0.1, 0.0])
+
+
+def test_a_georeferenced_models_cameras_hold_the_whole_flight():
+    rng = np.random.default_rng(6)
+    t, p = _snake()
+    e = _drifted(p, 0.99, 0.5, np.array([0.25, -0.15, 0.05]), 0.02, rng)
+    e[200:] += np.cumsum(0.01 * rng.standard_normal((len(e) - 200, 3)), axis=0)  # and a random drift on top
+    n = len(t)
+    seen = _sightings(t, p, e, [10, n - 10], rng)
+    cams = [(float(t[k]), p[k] + 0.02 * rng.standard_normal(3)) for k in range(0, n, 25)]  # one every 5 m
+    only_targets = smooth_trajectory(t, e, DroneCorrections(seen, []))
+    with_model = smooth_trajectory(t, e, DroneCorrections(seen, [], cams))
+    err_t = np.linalg.norm(only_targets.positions_m - p, axis=1)
+    err_m = np.linalg.norm(with_model.positions_m - p, axis=1)
+    # between the cameras what is left is the estimate's own jitter (3.5 cm) and the drift over 5 m
+    assert err_t.mean() > 0.1 and err_m.mean() < 0.07 and err_m.max() < 0.2 and err_m.mean() < 0.4 * err_t.mean()
+    assert with_model.sightings_used == 2 + len(cams)

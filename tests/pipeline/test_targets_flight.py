@@ -85,4 +85,8 @@ def test_the_smooth_command_reruns_it_and_says_when_it_cannot(flights, capsys):
     assert main(["-q", "smooth", str(off)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "corrections.json not found" in err
+    assert main(["-q", "smooth", str(on), "--with-model"]) == 2  # not reconstructed
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no georeferenced model" in err
+    assert not (on / "trajectories" / "d0.photogrammetry.tum").exists()
     assert not (off / "trajectories" / "d0.smoothed.tum").exists()

@@ -3,8 +3,8 @@
 Reads ``trajectories/<drone>.est.tum`` and ``trajectories/corrections.json``, writes
 ``trajectories/<drone>.smoothed.tum`` (same times and orientations, smoothed centres) and the metrics section
 ``smoothing``; with the georeferenced photogrammetry model's cameras too, ``<drone>.photogrammetry.tum`` and
-``smoothing_with_model`` (kept apart: the reconstruction's priors come from the first); in a simulated run folder (with ``<drone>.gt.tum``) also the errors of both against the truth,
-which only this evaluation reads.
+``smoothing_with_model`` (kept apart: the reconstruction's priors come from the first); in a simulated run
+folder (with ``<drone>.gt.tum``) also the errors of both against the truth, which only this evaluation reads.
 """
 
 from __future__ import annotations
