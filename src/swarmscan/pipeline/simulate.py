@@ -142,6 +142,8 @@ def run_simulation(scenario, out_dir: Path, options: SimulationOptions | None = 
     survey = None
     run.targets.unlink(missing_ok=True)
     run.corrections.unlink(missing_ok=True)
+    for stale in (*run.trajectories.glob("*.smoothed.tum"), *run.trajectories.glob("*.photogrammetry.tum")):
+        stale.unlink()  # a previous flight's: the photogrammetry would take its priors from them
     if world.targets and opts.use_targets:  # what the surveyor hands over, read back as a user's file would be
         atomic_write_text(run.targets, json.dumps(world.target_survey().to_dict(), indent=1) + "\n")
         survey = load_survey(run.targets)

@@ -120,7 +120,9 @@ def _source_inputs(source: Path, out_root: Path) -> list[Path]:
     from swarmscan.recon.inputs import IMAGE_SUFFIXES
 
     if is_run_folder(source):
-        base = []  # the frame store is judged by its content (see _store_digest), not its files' times
+        # the frame store is judged by its content (see _store_digest), not its files' times; the smoothed
+        # trajectories give the priors (recon.mapping.smoothed_priors)
+        base = sorted(RunFolder(source).trajectories.glob("*.smoothed.tum"))
         folder = source / "images"
     else:
         base = [source]  # a folder's mtime changes when files are added or removed
@@ -222,6 +224,7 @@ def reconstruct(source: Path, out: Path | None = None, cfg: ReconConfig | None =
     stages = [
         Stage("import", do_import, lambda: _source_inputs(source, out_root), [paths.manifest],
               {"skip_bad": cfg.skip_bad_images, "hfov": cfg.default_hfov_deg, "min": cfg.min_images,
+               "smoothed_priors": cfg.mapping.smoothed_priors,
                "source": _portable(source, out_root), "frames": _store_digest(source)}),
         Stage("features", do_features, after("import"), [paths.database],
               {"features": c["features"], "priors": cfg.mapping.use_pose_priors,
