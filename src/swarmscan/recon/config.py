@@ -253,7 +253,6 @@ class GeorefConfig:
             raise ConfigError("georef: max_reprojection_px and max_residual_m must be > 0")
 
 
-
 @dataclass
 class ReconConfig:
     """Everything ``reconstruct`` needs; saved next to the outputs."""

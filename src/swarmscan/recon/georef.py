@@ -104,7 +104,7 @@ def georeference_model(model_dir: Path, image_root: Path, survey, cfg: GeorefCon
     rec = pycolmap.Reconstruction(str(model_dir))
     dummy = CameraIntrinsics(640, 480, 1.0, 1.0, 320.0, 240.0)  # detection needs no intrinsics
     locator = TargetLocator(survey, dummy, TargetConfig())
-    seen: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray, str]]] = {}
+    seen: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]] = {}  # (xy, P, px, image)
     for im in rec.images.values():
         if not im.has_pose:
             continue
@@ -119,23 +119,21 @@ def georeference_model(model_dir: Path, image_root: Path, survey, cfg: GeorefCon
         for i, px in found.items():
             xy = np.asarray(cam.cam_from_img(px.astype(np.float64)), float).reshape(4, 2)
             for c in range(4):
-                seen.setdefault((i, c), []).append((xy[c], P, im.name))
+                seen.setdefault((i, c), []).append((xy[c], P, px[c], im.name))
     by_name = {im.name: im for im in rec.images.values()}
     points: dict[tuple[int, int], np.ndarray] = {}
     for key, views in seen.items():
-        if len({v[2] for v in views}) < cfg.min_views:
+        if len({v[3] for v in views}) < cfg.min_views:
             continue
-        X = triangulate([(xy, P) for xy, P, _ in views])
+        X = triangulate([(xy, P) for xy, P, _, _ in views])
         ok = True
-        for xy, P, name in views:
-            cam = rec.cameras[by_name[name].camera_id]
+        for _, P, px_seen, name in views:
             pc = P[:, :3] @ X + P[:, 3]
             if pc[2] <= 0:
                 ok = False
                 break
-            px_pred = np.asarray(cam.img_from_cam(pc[None] / pc[2]), float).reshape(-1)[:2]
-            px_seen = np.asarray(cam.img_from_cam(np.array([[xy[0], xy[1], 1.0]])), float).reshape(-1)[:2]
-            if np.linalg.norm(px_pred - px_seen) > cfg.max_reprojection_px:
+            px = np.asarray(rec.cameras[by_name[name].camera_id].img_from_cam(pc[None] / pc[2]), float).reshape(-1)
+            if np.linalg.norm(px[:2] - px_seen) > cfg.max_reprojection_px:
                 ok = False
                 break
         if ok:
