@@ -103,13 +103,14 @@ def test_bad_input_is_a_clear_error(tmp_path):
 def test_corrections_round_trip(tmp_path):
     c = {"d0": DroneCorrections([TargetSighting(4.2, np.array([1.0, -5.0, 2.0]), np.array([1.3, -5.1, 2.0]),
                                                 (0, 1), 0.41)], [(5.2, np.array([-0.3, 0.1, 0.0]))]),
-         "d1": DroneCorrections()}
+         "d1": DroneCorrections(estimate_jumps=[(7.0, np.array([0.3, 0.0, 0.2]), "rescale")])}
     save_corrections(tmp_path / "trajectories" / "corrections.json", c)
     back = load_corrections(tmp_path / "trajectories" / "corrections.json")
     assert set(back) == {"d0", "d1"} and not back["d1"].target_sightings
     s = back["d0"].target_sightings[0]
     assert s.t_s == 4.2 and s.ids == (0, 1) and np.allclose(s.estimate_world_m, [1.3, -5.1, 2.0])
     assert np.allclose(back["d0"].frame_shifts[0][1], [-0.3, 0.1, 0.0])
+    assert back["d1"].estimate_jumps[0][2] == "rescale" and np.allclose(back["d1"].estimate_jumps[0][1], [0.3, 0, 0.2])
 
 
 def test_a_georeferenced_models_cameras_hold_the_whole_flight():
@@ -121,9 +122,24 @@ def test_a_georeferenced_models_cameras_hold_the_whole_flight():
     seen = _sightings(t, p, e, [10, n - 10], rng)
     cams = [(float(t[k]), p[k] + 0.02 * rng.standard_normal(3)) for k in range(0, n, 25)]  # one every 5 m
     only_targets = smooth_trajectory(t, e, DroneCorrections(seen, []))
-    with_model = smooth_trajectory(t, e, DroneCorrections(seen, [], cams))
+    with_model = smooth_trajectory(t, e, DroneCorrections(seen, [], camera_fixes=cams))
     err_t = np.linalg.norm(only_targets.positions_m - p, axis=1)
     err_m = np.linalg.norm(with_model.positions_m - p, axis=1)
     # between the cameras what is left is the estimate's own jitter (3.5 cm) and the drift over 5 m
     assert err_t.mean() > 0.1 and err_m.mean() < 0.07 and err_m.max() < 0.2 and err_m.mean() < 0.4 * err_t.mean()
     assert with_model.sightings_used == 2 + len(cams)
+
+
+def test_the_localizers_own_corrections_are_jumps_too():
+    rng = np.random.default_rng(7)
+    t, p = _snake(rows=3)
+    e = _drifted(p, 1.0, 0.0, np.zeros(3), 0.0, rng)
+    n = len(t)
+    k_jump = n // 2  # the map rescaled about the start there: the estimate jumps by 0.3 m, the drone does not
+    e[:k_jump] -= [0.3, 0.0, 0.2]
+    seen = _sightings(t, p, e, [5, 10, n - 10, n - 5], rng, std_m=0.0)
+    jump = [(float(t[k_jump]), np.array([0.3, 0.0, 0.2]), "rescale")]
+    taken = smooth_trajectory(t, e, DroneCorrections(seen, [], jump))
+    ignored = smooth_trajectory(t, e, DroneCorrections(seen, [], jump), SmootherConfig(jump_kinds=()))
+    assert np.linalg.norm(taken.positions_m - p, axis=1).max() < 0.02
+    assert np.linalg.norm(ignored.positions_m - p, axis=1).max() > 0.1

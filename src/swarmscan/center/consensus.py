@@ -387,7 +387,9 @@ class MapConsensus:
     def corrections(self) -> dict[str, DroneCorrections]:
         """Per drone, what corrected its frame during the flight (for a smoother after it)."""
         return {d: DroneCorrections(list(self._drones[d].sightings),
-                                    [(t, s.copy()) for t, s in self._drones[d].taken]) for d in self.ids}
+                                    [(t, s.copy()) for t, s in self._drones[d].taken],
+                                    list(getattr(self._drones[d].localizer, "corrections_taken", [])))
+                for d in self.ids}
 
     def health(self) -> dict:
         """Observations used and refused, and each drone's total shift (for the run's metrics)."""

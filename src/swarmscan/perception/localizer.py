@@ -302,6 +302,11 @@ class DroneLocalizer:
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
         self._t_frame: float | None = None
+        self.corrections_taken: list[tuple[float, np.ndarray, str]] = []
+        """(frame time, jump (3,) of the position in metres, kind) for each correction of its estimate the
+        localizer made itself, not motion: ``rescale`` (the map scaled about a pivot), ``heading`` (a heading
+        fix's turn), ``anchor`` (older landmarks re-found), ``window`` (the local bundle adjustment); for a smoother
+        after the flight (:mod:`swarmscan.perception.corrections`). The center's frame shifts are the center's."""
         self._last_att: np.ndarray | None = None
         self._last_v_world: np.ndarray | None = None
         self._last_height_m: float | None = None
@@ -630,7 +635,9 @@ class DroneLocalizer:
         young = np.flatnonzero(self.landmarks.created_s[:n] > self._fix_t_s)
         if young.size:
             self.landmarks.move(young, delta)
+        before = self.kf.x[:3].copy()
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
+        self._note_correction(before, "heading")
         self.kf.x[3:] = R_turn @ self.kf.x[3:]
         self.R_world_cam = R_turn @ self.R_world_cam
         self._move_keyframes(lambda T: delta @ T)
@@ -681,6 +688,7 @@ class DroneLocalizer:
         p_before = self.kf.position
         self.kf.P[:3, :3] += np.eye(3) * drift_m ** 2
         self.kf.update_position(c_world, R, gate=False)
+        self._note_correction(p_before, "anchor")
         shift = self.kf.position - p_before
         if self._last_pnp_c is not None:  # the scale windows measure motion, not this correction
             self._last_pnp_c = self._last_pnp_c + shift
@@ -727,6 +735,11 @@ class DroneLocalizer:
         self._height_init = [(t, o + float(d[2])) for t, o in self._height_init]
         self.scale_observer.shift_buffer(float(d[2]))
 
+    def _note_correction(self, position_before: np.ndarray, kind: str) -> None:
+        jump = self.kf.x[:3] - position_before
+        if float(np.linalg.norm(jump)) > 1e-4:
+            self.corrections_taken.append((float(self._t_frame or 0.0), jump.copy(), kind))
+
     def _move_keyframes(self, fn) -> None:
         """Apply a correction of the map (a function of a pose) to the keyframe poses held: the last one and the
         bundle-adjustment window's, which must stay in the frame of the landmarks they saw."""
@@ -754,6 +767,7 @@ class DroneLocalizer:
         shift = T_new.t - T_kf.t
         if self.config.local_ba.move_filter:
             self.kf.x[:3] += shift
+            self._note_correction(self.kf.x[:3] - shift, "window")
             if self._last_pnp_c is not None:  # the scale windows measure motion, not this correction
                 self._last_pnp_c = self._last_pnp_c + shift
             self.scale_observer.shift_buffer(float(shift[2]))
@@ -767,7 +781,9 @@ class DroneLocalizer:
         the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
         and flow windows in progress are restarted (they straddle the change)."""
         self.landmarks.scale_about(landmarks, pivot, b)
+        before = self.kf.x[:3].copy()
         self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
+        self._note_correction(before, "rescale")
         if velocity:
             self.kf.x[3:] *= b
         self._move_keyframes(lambda T: Pose(T.R, pivot + b * (T.t - pivot)))

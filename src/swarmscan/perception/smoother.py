@@ -61,6 +61,9 @@ class SmootherConfig:
     """Random walk of the map's heading error, degrees per square-root second."""
     start_std_m: float = 0.3
     """Prior spread of the start's error, per axis (the hand placement), metres."""
+    jump_kinds: tuple[str, ...] = ("rescale", "heading", "anchor", "window")
+    """The localizer's own corrections of its estimate (``DroneCorrections.estimate_jumps``) taken as jumps, not
+    motion, like the center's frame shifts."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped
@@ -114,7 +117,8 @@ def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections:
     if np.any(np.diff(t) < 0):
         raise ConfigError("smooth_trajectory: the times must not decrease")
     shift = np.zeros((n, 3))
-    for ts, s in corrections.frame_shifts:
+    jumps = [(ts, s) for ts, s, kind in corrections.estimate_jumps if kind in c.jump_kinds]
+    for ts, s in [*corrections.frame_shifts, *jumps]:
         k = _node(t, ts)
         if k > 0:
             shift[k] += s
