@@ -139,7 +139,7 @@ def test_the_localizers_own_corrections_are_jumps_too():
     e[:k_jump] -= [0.3, 0.0, 0.2]
     seen = _sightings(t, p, e, [5, 10, n - 10, n - 5], rng, std_m=0.0)
     jump = [(float(t[k_jump]), np.array([0.3, 0.0, 0.2]), "rescale")]
-    taken = smooth_trajectory(t, e, DroneCorrections(seen, [], jump))
-    ignored = smooth_trajectory(t, e, DroneCorrections(seen, [], jump), SmootherConfig(jump_kinds=()))
+    taken = smooth_trajectory(t, e, DroneCorrections(seen, [], jump), SmootherConfig(jump_kinds=("rescale",)))
+    ignored = smooth_trajectory(t, e, DroneCorrections(seen, [], jump))  # by default the jumps are not taken
     assert np.linalg.norm(taken.positions_m - p, axis=1).max() < 0.02
     assert np.linalg.norm(ignored.positions_m - p, axis=1).max() > 0.1

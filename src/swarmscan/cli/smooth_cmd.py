@@ -18,6 +18,9 @@ def register(subparsers) -> None:
                    help="also on the camera centres of the photogrammetry model put on the targets (run swarmscan "
                         "reconstruct first; writes trajectories/<drone>.photogrammetry.tum)")
     p.add_argument("--recon", help="folder the reconstruction was written to (default: the run folder)")
+    p.add_argument("--jumps", action="store_true",
+                   help="take the localizer's own corrections of its estimate as jumps, not motion "
+                        "(smoother.jump_kinds; flights recorded since the twenty-first session)")
     p.set_defaults(func=run)
 
 
@@ -30,6 +33,8 @@ def run(args) -> int:
     config = SmootherConfig()
     if args.sighting_std_m is not None:
         config = replace(config, sighting_std_m=args.sighting_std_m)
+    if args.jumps:
+        config = replace(config, jump_kinds=("rescale", "heading", "anchor", "window"))
     rows = smooth_run(Path(args.run), config, with_model=args.with_model,
                       recon_root=Path(args.recon) if args.recon else None)
     sys.stdout.write(smoothing_table(rows) + "\n")

@@ -61,9 +61,13 @@ class SmootherConfig:
     """Random walk of the map's heading error, degrees per square-root second."""
     start_std_m: float = 0.3
     """Prior spread of the start's error, per axis (the hand placement), metres."""
-    jump_kinds: tuple[str, ...] = ("rescale", "heading", "anchor", "window")
-    """The localizer's own corrections of its estimate (``DroneCorrections.estimate_jumps``) taken as jumps, not
-    motion, like the center's frame shifts."""
+    jump_kinds: tuple[str, ...] = ()
+    """The kinds of the localizer's own corrections of its estimate (``DroneCorrections.estimate_jumps``:
+    ``rescale``, ``heading``, ``anchor``, ``window``) taken as jumps, not motion, like the center's frame shifts.
+    None by default: on seed 3 of paper-targets (re-flown to record them, the same flight to the digit) all four
+    took the model-smoothed mean 0.080 -> 0.077 m and d0's maximum 0.72 -> 0.28 m, but the smoothing on the
+    sightings alone 0.208 -> 0.247 m (rescale alone 0.243): a rescale changes the map's scale from then on as
+    well, which the model's slow scale walk does not follow."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped
