@@ -103,15 +103,14 @@ def test_bad_input_is_a_clear_error(tmp_path):
 def test_corrections_round_trip(tmp_path):
     c = {"d0": DroneCorrections([TargetSighting(4.2, np.array([1.0, -5.0, 2.0]), np.array([1.3, -5.1, 2.0]),
                                                 (0, 1), 0.41)], [(5.2, np.array([-0.3, 0.1, 0.0]))]),
-         "d1": DroneCorrections(estimate_jumps=[(7.0, np.array([0.3, 0.0, 0.2]), "rescale", 0.012)])}
+         "d1": DroneCorrections(estimate_jumps=[(7.0, np.array([0.3, 0.0, 0.2]), "rescale")])}
     save_corrections(tmp_path / "trajectories" / "corrections.json", c)
     back = load_corrections(tmp_path / "trajectories" / "corrections.json")
     assert set(back) == {"d0", "d1"} and not back["d1"].target_sightings
     s = back["d0"].target_sightings[0]
     assert s.t_s == 4.2 and s.ids == (0, 1) and np.allclose(s.estimate_world_m, [1.3, -5.1, 2.0])
     assert np.allclose(back["d0"].frame_shifts[0][1], [-0.3, 0.1, 0.0])
-    t_j, jump, kind, change = back["d1"].estimate_jumps[0]
-    assert kind == "rescale" and change == 0.012 and np.allclose(jump, [0.3, 0, 0.2])
+    assert back["d1"].estimate_jumps[0][2] == "rescale" and np.allclose(back["d1"].estimate_jumps[0][1], [0.3, 0, 0.2])
 
 
 def test_a_georeferenced_models_cameras_hold_the_whole_flight():
@@ -136,28 +135,11 @@ def test_the_localizers_own_corrections_are_jumps_too():
     t, p = _snake(rows=3)
     e = _drifted(p, 1.0, 0.0, np.zeros(3), 0.0, rng)
     n = len(t)
-    k_jump = n // 2  # older landmarks re-found there: the estimate jumps by 0.3 m, the drone does not
+    k_jump = n // 2  # the map rescaled about the start there: the estimate jumps by 0.3 m, the drone does not
     e[:k_jump] -= [0.3, 0.0, 0.2]
     seen = _sightings(t, p, e, [5, 10, n - 10, n - 5], rng, std_m=0.0)
-    jump = [(float(t[k_jump]), np.array([0.3, 0.0, 0.2]), "anchor", 0.0)]
-    taken = smooth_trajectory(t, e, DroneCorrections(seen, [], jump), SmootherConfig(jump_kinds=("anchor",)))
+    jump = [(float(t[k_jump]), np.array([0.3, 0.0, 0.2]), "rescale")]
+    taken = smooth_trajectory(t, e, DroneCorrections(seen, [], jump), SmootherConfig(jump_kinds=("rescale",)))
     ignored = smooth_trajectory(t, e, DroneCorrections(seen, [], jump))  # by default the jumps are not taken
     assert np.linalg.norm(taken.positions_m - p, axis=1).max() < 0.02
     assert np.linalg.norm(ignored.positions_m - p, axis=1).max() > 0.1
-
-
-def test_a_rescale_also_corrects_the_maps_scale_from_then_on():
-    rng = np.random.default_rng(8)
-    t, p = _snake()
-    n = len(t)
-    k_r = n // 3  # the map was 2 % short until the localizer rescaled it by 1.02 about the start
-    steps = np.diff(p, axis=0)
-    steps[:k_r - 1] *= 0.98
-    e = np.vstack([p[:1], p[:1] + np.cumsum(steps, axis=0)])
-    jump = 0.02 * (e[k_r] - e[0])  # about the start: the estimate jumps, the map's motion is right from then on
-    e[k_r:] += jump
-    seen = _sightings(t, p, e, [5, 10, n - 10, n - 5], rng, std_m=0.01)
-    rec = [(float(t[k_r]), jump, "rescale", 0.02)]
-    sm = smooth_trajectory(t, e, DroneCorrections(seen, [], rec), SmootherConfig(jump_kinds=("rescale",)))
-    assert sm.scale_error[k_r // 2] == pytest.approx(1 / 0.98 - 1, abs=0.003)
-    assert abs(sm.scale_error[(k_r + n) // 2]) < 0.003

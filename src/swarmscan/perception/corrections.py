@@ -44,10 +44,9 @@ class DroneCorrections:
     frame_shifts: list[tuple[float, np.ndarray]] = field(default_factory=list)
     """(frame time, shift (3,) in metres) for each shift of its frame it took: its estimate jumped by the shift at
     that frame, the drone did not move."""
-    estimate_jumps: list[tuple[float, np.ndarray, str, float]] = field(default_factory=list)
-    """(frame time, jump (3,) in metres, kind, change) for each correction the localizer made to its own estimate
-    (``DroneLocalizer.corrections_taken``: ``rescale`` by 1 + change, ``heading`` turned by change radians,
-    ``anchor``, ``window``): not motion either, and a rescale or turn changes the map's motion from then on."""
+    estimate_jumps: list[tuple[float, np.ndarray, str]] = field(default_factory=list)
+    """(frame time, jump (3,) in metres, kind) for each correction the localizer made to its own estimate
+    (``DroneLocalizer.corrections_taken``: ``rescale``, ``heading``, ``anchor``, ``window``): not motion either."""
     camera_fixes: list[tuple[float, np.ndarray]] = field(default_factory=list)
     """(frame time, camera centre (3,) in the world frame, metres) of stored images as a photogrammetry model put
     on the surveyed targets has them (not saved with the flight: added after the reconstruction)."""
@@ -59,8 +58,7 @@ def save_corrections(path: Path, corrections: dict[str, DroneCorrections]) -> No
                               "estimate_world_m": np.round(s.estimate_world_m, 5).tolist(), "ids": list(s.ids),
                               "rms_px": round(s.rms_px, 4)} for s in c.target_sightings],
         "frame_shifts": [{"t_s": t, "shift_m": np.round(v, 5).tolist()} for t, v in c.frame_shifts],
-        "estimate_jumps": [{"t_s": t, "jump_m": np.round(v, 5).tolist(), "kind": k, "change": round(x, 7)}
-                           for t, v, k, x in c.estimate_jumps]}
+        "estimate_jumps": [{"t_s": t, "jump_m": np.round(v, 5).tolist(), "kind": k} for t, v, k in c.estimate_jumps]}
         for d, c in corrections.items()}}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(path), json.dumps(doc, indent=1) + "\n")
@@ -78,7 +76,7 @@ def load_corrections(path: Path) -> dict[str, DroneCorrections]:
                             np.asarray(s["estimate_world_m"], float).reshape(3), tuple(int(i) for i in s["ids"]),
                             float(s["rms_px"])) for s in c.get("target_sightings", [])],
             [(float(f["t_s"]), np.asarray(f["shift_m"], float).reshape(3)) for f in c.get("frame_shifts", [])],
-            [(float(f["t_s"]), np.asarray(f["jump_m"], float).reshape(3), str(f["kind"]), float(f.get("change", 0.0)))
+            [(float(f["t_s"]), np.asarray(f["jump_m"], float).reshape(3), str(f["kind"]))
              for f in c.get("estimate_jumps", [])])
             for d, c in doc["drones"].items()}
     except (ValueError, KeyError, TypeError, AttributeError) as e:

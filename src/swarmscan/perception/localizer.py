@@ -302,12 +302,11 @@ class DroneLocalizer:
         self._scale_hist: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._t_s: float | None = None
         self._t_frame: float | None = None
-        self.corrections_taken: list[tuple[float, np.ndarray, str, float]] = []
-        """(frame time, jump (3,) of the position in metres, kind, change) for each correction of its estimate the
-        localizer made itself, not motion: ``rescale`` (the map scaled about a pivot by 1 + change), ``heading``
-        (a heading fix turned it by change, radians), ``anchor`` (older landmarks re-found), ``window`` (the local
-        bundle adjustment); for a smoother after the flight (:mod:`swarmscan.perception.corrections`). The
-        center's frame shifts are the center's."""
+        self.corrections_taken: list[tuple[float, np.ndarray, str]] = []
+        """(frame time, jump (3,) of the position in metres, kind) for each correction of its estimate the
+        localizer made itself, not motion: ``rescale`` (the map scaled about a pivot), ``heading`` (a heading
+        fix's turn), ``anchor`` (older landmarks re-found), ``window`` (the local bundle adjustment); for a smoother
+        after the flight (:mod:`swarmscan.perception.corrections`). The center's frame shifts are the center's."""
         self._last_att: np.ndarray | None = None
         self._last_v_world: np.ndarray | None = None
         self._last_height_m: float | None = None
@@ -638,7 +637,7 @@ class DroneLocalizer:
             self.landmarks.move(young, delta)
         before = self.kf.x[:3].copy()
         self.kf.x[:3] = delta.apply(self.kf.x[:3][None])[0]
-        self._note_correction(before, "heading", float(turn))
+        self._note_correction(before, "heading")
         self.kf.x[3:] = R_turn @ self.kf.x[3:]
         self.R_world_cam = R_turn @ self.R_world_cam
         self._move_keyframes(lambda T: delta @ T)
@@ -736,10 +735,10 @@ class DroneLocalizer:
         self._height_init = [(t, o + float(d[2])) for t, o in self._height_init]
         self.scale_observer.shift_buffer(float(d[2]))
 
-    def _note_correction(self, position_before: np.ndarray, kind: str, change: float = 0.0) -> None:
+    def _note_correction(self, position_before: np.ndarray, kind: str) -> None:
         jump = self.kf.x[:3] - position_before
-        if float(np.linalg.norm(jump)) > 1e-4 or abs(change) > 1e-6:
-            self.corrections_taken.append((float(self._t_frame or 0.0), jump.copy(), kind, float(change)))
+        if float(np.linalg.norm(jump)) > 1e-4:
+            self.corrections_taken.append((float(self._t_frame or 0.0), jump.copy(), kind))
 
     def _move_keyframes(self, fn) -> None:
         """Apply a correction of the map (a function of a pose) to the keyframe poses held: the last one and the
@@ -784,7 +783,7 @@ class DroneLocalizer:
         self.landmarks.scale_about(landmarks, pivot, b)
         before = self.kf.x[:3].copy()
         self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
-        self._note_correction(before, "rescale", float(b) - 1.0)
+        self._note_correction(before, "rescale")
         if velocity:
             self.kf.x[3:] *= b
         self._move_keyframes(lambda T: Pose(T.R, pivot + b * (T.t - pivot)))

@@ -64,8 +64,10 @@ class SmootherConfig:
     jump_kinds: tuple[str, ...] = ()
     """The kinds of the localizer's own corrections of its estimate (``DroneCorrections.estimate_jumps``:
     ``rescale``, ``heading``, ``anchor``, ``window``) taken as jumps, not motion, like the center's frame shifts.
-    A rescale or a turn also changes the map's scale or heading error from then on by its own amount. None by
-    default (README, "After the flight")."""
+    None by default: on seed 3 of paper-targets (re-flown to record them, the same flight to the digit) all four
+    took the model-smoothed mean 0.080 -> 0.077 m and d0's maximum 0.72 -> 0.28 m, but the smoothing on the
+    sightings alone 0.208 -> 0.247 m (rescale alone 0.243): a rescale changes the map's scale from then on as
+    well, which the model's slow scale walk does not follow."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped
@@ -119,16 +121,11 @@ def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections:
     if np.any(np.diff(t) < 0):
         raise ConfigError("smooth_trajectory: the times must not decrease")
     shift = np.zeros((n, 3))
-    turned = np.zeros((n, 2))  # the map's scale and heading changed by the localizer at each frame (rescale, turn)
-    jumps = [(ts, s) for ts, s, kind, _ in corrections.estimate_jumps if kind in c.jump_kinds]
+    jumps = [(ts, s) for ts, s, kind in corrections.estimate_jumps if kind in c.jump_kinds]
     for ts, s in [*corrections.frame_shifts, *jumps]:
         k = _node(t, ts)
         if k > 0:
             shift[k] += s
-    for ts, _, kind, change in corrections.estimate_jumps:
-        k = _node(t, ts)
-        if k > 0 and kind in c.jump_kinds and kind in ("rescale", "heading"):
-            turned[k, 0 if kind == "rescale" else 1] += change
     # every absolute fix: (frame, its error c = truth - estimate as the fix says, std, what it is)
     node = np.array([_node(t, s.t_s) for s in sightings] + [_node(t, ts) for ts, _ in corrections.camera_fixes], int)
     z = np.array([s.position_world_m - s.estimate_world_m for s in sightings]
@@ -138,7 +135,7 @@ def smooth_trajectory(t_s: np.ndarray, positions_est_m: np.ndarray, corrections:
         [f"model camera at t={ts:.1f} s" for ts, _ in corrections.camera_fixes]
     keep = np.ones(len(node), bool)
     while True:
-        x, chi2 = _solve(t, e, shift, turned, node, z, std, keep, c)
+        x, chi2 = _solve(t, e, shift, node, z, std, keep, c)
         worst = int(np.argmax(np.where(keep, chi2, -np.inf)))
         if chi2[worst] <= c.outlier_chi2 or int((~keep).sum()) >= c.max_dropped or keep.sum() <= 1:
             break
@@ -157,7 +154,7 @@ def _node(t: np.ndarray, t_s: float) -> int:
     return k - 1 if k > 0 and t_s - t[k - 1] < t[k] - t_s else k
 
 
-def _solve(t, e, shift, turned, node_all, z_all, std_all, keep, c: SmootherConfig):
+def _solve(t, e, shift, node_all, z_all, std_all, keep, c: SmootherConfig):
     """One weighted linear least-squares solve on the kept sightings; returns ((corrections (N, 3), scale (N,),
     heading rad (N,)), each kept sighting's deleted-residual chi-square (the others: 0))."""
     node, z, wf = node_all[keep], z_all[keep], 1.0 / std_all[keep]
@@ -181,13 +178,11 @@ def _solve(t, e, shift, turned, node_all, z_all, std_all, keep, c: SmootherConfi
     row += 3 * (n - 1)
     ws = 1.0 / (c.scale_walk_per_sqrt_s * np.sqrt(dt))
     wh = 1.0 / (np.radians(c.heading_walk_deg_per_sqrt_s) * np.sqrt(dt))
-    # a rescale by 1 + b makes the map's motion b longer from then on: its scale error drops by b; a turn likewise
-    for idx, wt, change in ((i_s, ws, turned[1:, 0]), (i_h, wh, turned[1:, 1])):
+    for idx, wt in ((i_s, ws), (i_h, wh)):
         r = row + k
         R += [r, r]
         C += [idx(k + 1), idx(k)]
         V += [wt, -wt]
-        B.append((r, -wt * change))
         row += n - 1
     priors = [(ic(0, 0), 1 / c.start_std_m), (ic(0, 1), 1 / c.start_std_m), (ic(0, 2), 1 / c.start_std_m),
               (i_s(0), 1 / c.scale_std), (i_h(0), 1 / np.radians(c.heading_std_deg))]
