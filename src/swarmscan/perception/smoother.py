@@ -64,10 +64,9 @@ class SmootherConfig:
     jump_kinds: tuple[str, ...] = ()
     """The kinds of the localizer's own corrections of its estimate (``DroneCorrections.estimate_jumps``:
     ``rescale``, ``heading``, ``anchor``, ``window``) taken as jumps, not motion, like the center's frame shifts.
-    None by default: on seed 3 of paper-targets (re-flown to record them, the same flight to the digit) all four
-    took the model-smoothed mean 0.080 -> 0.077 m and d0's maximum 0.72 -> 0.28 m, but the smoothing on the
-    sightings alone 0.208 -> 0.247 m (rescale alone 0.243): a rescale changes the map's scale from then on as
-    well, which the model's slow scale walk does not follow."""
+    None by default: on paper-targets (seeds 3 and 42 re-flown to record them, the same flights to the digit) all
+    four took the model-smoothed means 0.080 -> 0.077 and 0.078 -> 0.074 m, but the smoothing on the sightings
+    alone 0.208 -> 0.247 and 0.235 -> 0.220 m (README, "After the flight")."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped
