@@ -3,8 +3,8 @@
 In flight the center can only correct a drone's estimate from the moment a reference is seen onwards; after the
 flight a smoother (:mod:`swarmscan.perception.smoother`) can also correct what came before it. It needs the
 references (the surveyed-target sightings: where the targets put the camera, and where the drone thought it was)
-and the jumps of the estimate that were not motion (the frame shifts the consensus filter made). They are saved
-with the trajectories as ``trajectories/corrections.json``.
+and the jumps of the estimate that were not motion (the frame shifts the consensus filter made, and the
+localizer's own corrections). They are saved with the trajectories as ``trajectories/corrections.json``.
 """
 
 from __future__ import annotations
