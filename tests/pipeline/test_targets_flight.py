@@ -64,6 +64,7 @@ def test_after_the_flight_the_sightings_also_correct_what_came_before_them(fligh
     rec = json.loads((on / "trajectories" / "corrections.json").read_text())["drones"]["d0"]
     first_s, shifted_s = rec["target_sightings"][0]["t_s"], rec["frame_shifts"][0]["t_s"]
     assert len(rec["target_sightings"]) >= 3 and first_s < shifted_s < 6.0
+    assert rec["estimate_jumps"]  # the localizer's own corrections (its heading fixes at least)
     assert {j["kind"] for j in rec["estimate_jumps"]} <= {"rescale", "heading", "anchor", "window"}
     sm = json.loads((on / "metrics.json").read_text())["smoothing"]["d0"]
     assert sm["sightings_used"] >= 3 and sm["mae_m"] < sm["est_mae_m"]

@@ -66,7 +66,8 @@ class SmootherConfig:
     ``rescale``, ``heading``, ``anchor``, ``window``) taken as jumps, not motion, like the center's frame shifts.
     None by default: on paper-targets (seeds 3 and 42 re-flown to record them, the same flights to the digit) all
     four took the model-smoothed means 0.080 -> 0.077 and 0.078 -> 0.074 m, but the smoothing on the sightings
-    alone 0.208 -> 0.247 and 0.235 -> 0.220 m (README, "After the flight")."""
+    alone went 0.208 -> 0.247 m on seed 3 (0.235 -> 0.220 on seed 42): not better on both (README, "After the
+    flight")."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped

@@ -141,19 +141,46 @@ def load_survey(path: str | Path) -> TargetSurvey:
     return TargetSurvey.from_dict(d)
 
 
+def _aruco_dictionary(survey: TargetSurvey) -> int:
+    """OpenCV's id of the survey's ArUco dictionary; an unknown name is a ConfigError."""
+    import cv2
+
+    name = survey.dictionary
+    if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
+        raise ConfigError(f"target survey: unknown ArUco dictionary {name!r} (e.g. DICT_4X4_50)")
+    return int(getattr(cv2.aruco, name))
+
+
+def detect_markers(gray: np.ndarray, survey: TargetSurvey, min_side_px: float) -> dict[int, np.ndarray]:
+    """The survey's markers found in ``gray``: id -> its four corners (4, 2), pixels, in the survey's corner order;
+    those smaller than ``min_side_px`` left out. Needs no pose nor intrinsics (a photogrammetry model's images have
+    no estimate to decide what to search)."""
+    import cv2
+
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(_aruco_dictionary(survey)), params)
+    corners, ids, _ = detector.detectMarkers(gray)
+    if ids is None:
+        return {}
+    out: dict[int, np.ndarray] = {}
+    for px, i in zip(corners, ids.ravel(), strict=True):
+        i = int(i)
+        px = px.reshape(4, 2).astype(np.float64)
+        side = np.linalg.norm(np.diff(np.vstack([px, px[:1]]), axis=0), axis=1).min()
+        if i in survey.corners_m and side >= min_side_px and i not in out:
+            out[i] = px
+    return out
+
+
 class TargetLocator:
     """Finds the survey's targets in an image and solves the camera's pose on them."""
 
     def __init__(self, survey: TargetSurvey, intrinsics: CameraIntrinsics, config: TargetConfig | None = None):
-        import cv2
-
         self.survey = survey
         self.intrinsics = intrinsics
         self.config = config or TargetConfig()
-        name = survey.dictionary
-        if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
-            raise ConfigError(f"target survey: unknown ArUco dictionary {name!r} (e.g. DICT_4X4_50)")
-        self._dictionary = getattr(cv2.aruco, name)
+        _aruco_dictionary(survey)  # an unknown dictionary is an error now, not at the first sighting
         self._ids = sorted(survey.corners_m)
         self._corners = {i: np.asarray(survey.corners_m[i], float) for i in self._ids}
         self._centres = np.array([self._corners[i].mean(axis=0) for i in self._ids]).reshape(-1, 3)
@@ -192,25 +219,8 @@ class TargetLocator:
                            T_world_cam_guess)
 
     def detect(self, gray: np.ndarray) -> dict[int, np.ndarray]:
-        """The survey's markers found in ``gray`` (id -> its four corners (4, 2), pixels, in the survey's corner
-        order), those smaller than ``min_side_px`` left out; whatever the pose (for a photogrammetry model's
-        images, which have no estimate to decide what to search)."""
-        import cv2
-
-        params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-        detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(self._dictionary), params)
-        corners, ids, _ = detector.detectMarkers(gray)
-        if ids is None:
-            return {}
-        out: dict[int, np.ndarray] = {}
-        for px, i in zip(corners, ids.ravel(), strict=True):
-            i = int(i)
-            px = px.reshape(4, 2).astype(np.float64)
-            side = np.linalg.norm(np.diff(np.vstack([px, px[:1]]), axis=0), axis=1).min()
-            if i in self._corners and side >= self.config.min_side_px and i not in out:
-                out[i] = px
-        return out
+        """The survey's markers found in ``gray`` (:func:`detect_markers` with this locator's ``min_side_px``)."""
+        return detect_markers(gray, self.survey, self.config.min_side_px)
 
     def map_scale(self, fix: TargetFix, T_world_cam_map: Pose, points_map: np.ndarray,
                   points_px: np.ndarray) -> MapScaleMeasurement | None:

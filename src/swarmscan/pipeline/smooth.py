@@ -32,6 +32,7 @@ def camera_fixes_from_model(run_root: Path,
     that were put on the surveyed targets (``swarmscan reconstruct``'s georeference stage); an InputDataError when
     there is none."""
     from swarmscan.center.store import FrameStore
+    from swarmscan.recon.inputs import image_name
     from swarmscan.recon.pipeline import ReconPaths
     from swarmscan.recon.sfm import load_model_poses
 
@@ -52,7 +53,7 @@ def camera_fixes_from_model(run_root: Path,
     out: dict[str, list[tuple[float, np.ndarray]]] = {}
     with FrameStore(run.frames_db, readonly=True) as store:
         for f in store.frames():
-            name = f.image_path.resolve().relative_to(run.images.resolve()).as_posix()
+            name = image_name(f, run.images)
             if name in poses:
                 out.setdefault(f.drone_id, []).append((float(f.t_s), poses[name].t.copy()))
     return out
@@ -74,8 +75,8 @@ def smooth_run(run_root: Path, config: SmootherConfig | None = None, with_model:
         est = read_tum(run.trajectory(drone, "est"))
         sm = smooth_trajectory(est.t_s, est.positions, corr, config)
         kind = "photogrammetry" if with_model else "smoothed"
-        write_tum(run.trajectory(drone, kind), est.t_s,
-                  [Pose(p.R, x) for p, x in zip(est.poses, sm.positions_m, strict=True)])
+        smoothed = [Pose(p.R, x) for p, x in zip(est.poses, sm.positions_m, strict=True)]
+        write_tum(run.trajectory(drone, kind), est.t_s, smoothed)
         row = {"sightings_used": sm.sightings_used, "sightings_dropped": sm.sightings_dropped,
                "camera_fixes": len(corr.camera_fixes),
                "frame_shifts": len(corr.frame_shifts),
@@ -84,7 +85,7 @@ def smooth_run(run_root: Path, config: SmootherConfig | None = None, with_model:
                "max_correction_m": float(np.max(np.linalg.norm(sm.positions_m - est.positions, axis=1)))}
         gt = run.trajectory(drone, "gt")
         if gt.exists():
-            before, after = trajectory_errors(est, gt), trajectory_errors(run.trajectory(drone, kind), gt)
+            before, after = trajectory_errors(est, gt), trajectory_errors((est.t_s, smoothed), gt)
             row.update({"est_mae_m": before["mae_m"], "est_max_m": before["max_m"],
                         "mae_m": after["mae_m"], "std_m": after["std_m"], "max_m": after["max_m"]})
         out[drone] = row

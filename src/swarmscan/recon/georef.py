@@ -96,14 +96,12 @@ def georeference_model(model_dir: Path, image_root: Path, survey, cfg: GeorefCon
     to the model (written back in place) when it is trustworthy."""
     import cv2
 
-    from swarmscan.geometry import CameraIntrinsics
-    from swarmscan.perception.targets import TargetConfig, TargetLocator
+    from swarmscan.perception.targets import TargetConfig, detect_markers
     from swarmscan.recon.sfm import import_pycolmap
 
     pycolmap = import_pycolmap()
     rec = pycolmap.Reconstruction(str(model_dir))
-    dummy = CameraIntrinsics(640, 480, 1.0, 1.0, 320.0, 240.0)  # detection needs no intrinsics
-    locator = TargetLocator(survey, dummy, TargetConfig())
+    min_side_px = TargetConfig().min_side_px
     seen: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]] = {}  # (xy, P, px, image)
     for im in rec.images.values():
         if not im.has_pose:
@@ -111,7 +109,7 @@ def georeference_model(model_dir: Path, image_root: Path, survey, cfg: GeorefCon
         gray = cv2.imread(str(Path(image_root) / im.name), cv2.IMREAD_GRAYSCALE)
         if gray is None:
             continue
-        found = locator.detect(gray)
+        found = detect_markers(gray, survey, min_side_px)
         if not found:
             continue
         cam = rec.cameras[im.camera_id]

@@ -109,6 +109,16 @@ def is_run_folder(path: Path) -> bool:
     return (Path(path) / "frames.sqlite").exists()
 
 
+def image_name(frame, image_root: Path) -> str:
+    """A stored frame's image name as the photogrammetry knows it (its path under ``image_root``, e.g.
+    ``d0/000002.jpg``)."""
+    try:
+        return frame.image_path.resolve().relative_to(Path(image_root).resolve()).as_posix()
+    except ValueError:
+        raise InputDataError(f"frame {frame.drone_id}/{frame.seq} image {frame.image_path} lies outside "
+                             f"{image_root}") from None
+
+
 def load_run_folder(root: Path, cfg: ReconConfig) -> ImageSet:
     """Images, estimated poses and drone cameras from a run folder's frame store."""
     from swarmscan.center.store import FrameStore
@@ -134,10 +144,7 @@ def load_run_folder(root: Path, cfg: ReconConfig) -> ImageSet:
     for f in frames:
         if f.image_path in skipped:
             continue
-        try:
-            name = f.image_path.resolve().relative_to(image_root.resolve()).as_posix()
-        except ValueError:
-            raise InputDataError(f"frame {f.drone_id}/{f.seq} image {f.image_path} lies outside {image_root}") from None
+        name = image_name(f, image_root)
         T = f.T_world_cam
         ok_pose = bool(np.all(np.isfinite(T.t)) and np.all(np.isfinite(T.R)))
         records.append(ImageRecord(
