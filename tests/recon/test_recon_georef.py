@@ -1,4 +1,5 @@
-"""The model put on the surveyed targets (recon/georef.py): triangulation and the similarity to the survey."""
+"""The model put on the surveyed targets (recon/georef.py): triangulation, the similarity to the survey, and the
+stage on rendered images of markers (a model off the world put back on them)."""
 
 import numpy as np
 import pytest
@@ -75,3 +76,77 @@ def test_bad_settings_are_config_errors():
         GeorefConfig(min_views=1)
     with pytest.raises(ConfigError, match="max_residual_m"):
         GeorefConfig(max_residual_m=0)
+
+
+@pytest.fixture(scope="module")
+def rendered_facade(tmp_path_factory):
+    """Eight rendered views of the `small` front facade with three markers on it, and the survey handed over."""
+    import cv2
+
+    from swarmscan.geometry import CameraIntrinsics
+    from swarmscan.sim.render import make_renderer
+    from swarmscan.sim.scenario import Scenario
+    from swarmscan.sim.world import build_world
+
+    plates = [(0, [1.2, -0.02, 1.4]), (1, [3.6, -0.02, 1.4]), (2, [3.9, -0.02, 3.7])]
+    scenario = Scenario.from_dict({"extends": "small", "name": "small-georef", "world": {"targets": [
+        {"id": i, "center_m": c, "facing": "-y", "size_m": 0.6} for i, c in plates]}})
+    world = build_world(scenario.world_config())
+    renderer = make_renderer(world)
+    K = CameraIntrinsics.from_fov(640, 480, np.radians(75.0))
+    root = tmp_path_factory.mktemp("georef_images")
+    truth = {}
+    for k, (x, z) in enumerate([(x, z) for z in (1.8, 2.8) for x in (0.6, 1.8, 3.0, 4.2)]):
+        T_world_cam = Pose.from_yaw_pitch([x, -4.5, z], np.pi / 2, 0.0)
+        name = f"d0/{k:06d}.jpg"
+        (root / "d0").mkdir(exist_ok=True)
+        cv2.imwrite(str(root / name), cv2.cvtColor(renderer.render(T_world_cam, K).rgb, cv2.COLOR_RGB2BGR))
+        truth[name] = T_world_cam
+    return {"root": root, "truth": truth, "K": K, "survey": world.target_survey()}
+
+
+def _model_off_the_world(facade, out_dir, s, R, t):
+    """A COLMAP model of the rendered views whose frame is off the world's: world = s R model + t."""
+    import pycolmap
+
+    K = facade["K"]
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(camera_id=1, model="PINHOLE", width=K.width, height=K.height,
+                                                    params=[K.fx, K.fy, K.cx, K.cy]))
+    for i, (name, T) in enumerate(sorted(facade["truth"].items())):
+        R_cam_model = T.R.T @ R
+        c_model = R.T @ (T.t - t) / s
+        rec.add_image_with_trivial_frame(pycolmap.Image(name=name, keypoints=np.zeros((0, 2)), camera_id=1,
+                                                        image_id=i + 1),
+                                         pycolmap.Rigid3d(pycolmap.Rotation3d(R_cam_model), -R_cam_model @ c_model))
+    out_dir.mkdir(parents=True)
+    rec.write(str(out_dir))
+    return out_dir
+
+
+def test_a_model_off_the_world_is_put_back_on_the_markers_found_in_its_rendered_images(rendered_facade, tmp_path):
+    """What the stage does on a flight's images: detect, triangulate with the model's cameras, fit, write back."""
+    import pycolmap
+
+    from swarmscan.recon.georef import georeference_model
+
+    s, R, t = 0.97, Rotation.from_euler("zx", [2.0, 0.5], degrees=True).as_matrix(), np.array([0.4, -0.3, 0.2])
+    model = _model_off_the_world(rendered_facade, tmp_path / "model", s, R, t)
+    result = georeference_model(model, rendered_facade["root"], rendered_facade["survey"], GeorefConfig())
+    assert result.applied and result.reason == ""
+    assert result.markers == 3 and result.corners >= 10
+    assert result.scale == pytest.approx(s, rel=0.005)
+    assert result.residual_median_m < 0.03  # the survey's own noise is 1 cm a coordinate
+    back = pycolmap.Reconstruction(str(model))
+    off = [np.linalg.norm(im.projection_center() - rendered_facade["truth"][im.name].t) for im in back.images.values()]
+    assert len(off) == 8 and max(off) < 0.05, off  # 0.4-0.6 m and 3 % before
+
+
+def test_a_model_that_sees_fewer_markers_than_asked_for_is_left_as_it_was(rendered_facade, tmp_path):
+    from swarmscan.recon.georef import georeference_model
+
+    model = _model_off_the_world(rendered_facade, tmp_path / "model", 1.02, np.eye(3), np.array([0.3, 0.0, 0.0]))
+    before = {p.name: p.read_bytes() for p in model.iterdir()}
+    result = georeference_model(model, rendered_facade["root"], rendered_facade["survey"], GeorefConfig(min_markers=4))
+    assert not result.applied and result.reason == "3 markers triangulated (needs 4)"
+    assert {p.name: p.read_bytes() for p in model.iterdir()} == before
