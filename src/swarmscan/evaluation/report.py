@@ -42,6 +42,11 @@ def _img(b64: str, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
 
 
+_TRAJECTORY_KINDS = (("est", "-", "as flown"), ("smoothed", "--", "smoothed after the flight"),
+                     ("photogrammetry", ":", "smoothed on the model"))
+"""The estimated trajectories a run folder may hold, with their line style and name in the error figure."""
+
+
 def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
     """(caption, base64 PNG): top view and height of true vs estimated paths; position error over time."""
     from swarmscan.evaluation.trajectory import read_tum, trajectory_errors
@@ -67,13 +72,18 @@ def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
             pg = gt.positions
             ax_xy.plot(pg[:, 0], pg[:, 1], "-", color=col, lw=1.5, label=f"{d} true")
             ax_z.plot(gt.t_s, pg[:, 2], "-", color=col, lw=1.5)
-            try:
-                e = trajectory_errors(est, gt)
-                ax_e.plot(e["t_s"], np.asarray(e["errors_m"]) * 100, color=col,
-                          label=f"{d}: MAE {e['mae_m'] * 100:.1f} ± {e['std_m'] * 100:.1f} cm")
+            for kind, style, what in _TRAJECTORY_KINDS:
+                path = rf.trajectory(d, kind)
+                if not path.exists():
+                    continue
+                try:
+                    e = trajectory_errors(path, gt)
+                except Exception as exc:  # noqa: BLE001 - a broken file must not stop the report
+                    log.warning("report: %s trajectory errors of %s unavailable: %s", kind, d, exc)
+                    continue
+                ax_e.plot(e["t_s"], np.asarray(e["errors_m"]) * 100, style, color=col, lw=1 if kind != "est" else 1.3,
+                          label=f"{d} {what}: MAE {e['mae_m'] * 100:.1f} ± {e['std_m'] * 100:.1f} cm")
                 have_err = True
-            except Exception as exc:  # noqa: BLE001 - a broken file must not stop the report
-                log.warning("report: trajectory errors of %s unavailable: %s", d, exc)
     box = _building_box(rf)
     if box is not None:
         x0, y0 = box.min[:2]
@@ -91,7 +101,8 @@ def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
     if have_err:
         ax_e.set_xlabel("time (s)")
         ax_e.set_ylabel("position error (cm)")
-        ax_e.set_title("Localisation error over time (mission frame, no alignment)")
+        ax_e.set_title("Localisation error over time (mission frame, no alignment; solid: as flown, dashed: "
+                       "smoothed on the sightings, dotted: on the georeferenced model)")
         ax_e.legend(fontsize=8)
         out.append(("Position error of the estimated trajectories", _fig_to_b64(fig_e)))
     else:
@@ -230,6 +241,12 @@ def _key_figures(metrics: dict) -> list[tuple[str, str]]:
     for d, e in metrics.get("trajectory_errors", {}).items():
         if isinstance(e, dict) and "mae_m" in e:
             rows.append((f"{d} localisation MAE ± std", f"{e['mae_m']:.3f} ± {e['std_m']:.3f} m"))
+    for section, what in (("smoothing", "smoothed after the flight on the target sightings"),
+                          ("smoothing_with_model", "smoothed on the model put on the targets")):
+        for d, e in metrics.get(section, {}).items():
+            if isinstance(e, dict) and "mae_m" in e:
+                rows.append((f"{d} MAE ± std, max, {what}", f"{e['mae_m']:.3f} ± {e['std_m']:.3f} m, "
+                                                           f"{e['max_m']:.3f} m"))
     rt = metrics.get("reconstruct", {})
     if "total_seconds" in rt:
         rows.append(("offline reconstruction time (last run)", f"{rt['total_seconds']:.0f} s"))

@@ -27,6 +27,7 @@ def run_demo(scenario, out_dir: Path, options: SimulationOptions | None = None, 
     if not dense:
         cfg = replace(cfg, dense=replace(cfg.dense, enabled=False))
     recon = reconstruct(out_dir, cfg=cfg)
+    with_model = _smooth_on_the_model(out_dir)
     log.info("stage 3/4: evaluation against ground truth")
     result = evaluate_run(out_dir)
     log.info("stage 4/4: report")
@@ -43,5 +44,27 @@ def run_demo(scenario, out_dir: Path, options: SimulationOptions | None = None, 
             lines.append(f"model ({frame}): accuracy median {m['accuracy_median_m'] * 100:.1f} cm, "
                          f"completeness {m['completeness_5cm']:.0%} and F-score {m['fscore_5cm']:.2f} at 5 cm")
     lines.append(f"reconstruction: {recon.get('status', 'done') if isinstance(recon, dict) else 'done'}")
+    if with_model:
+        from swarmscan.pipeline.smooth import smoothing_table
+
+        lines += ["trajectories smoothed on the target sightings and the model put on the targets:",
+                  smoothing_table(with_model)]
     lines.append(f"report: {report}")
     return "\n".join(lines)
+
+
+def _smooth_on_the_model(run_root: Path) -> dict:
+    """With surveyed targets and a model put on them, the drones' trajectories smoothed on its cameras too
+    (``swarmscan smooth --with-model``); {} when the flight had no sightings or the model could not be put on the
+    targets (said in the log: the demo goes on)."""
+    from swarmscan.errors import InputDataError
+    from swarmscan.pipeline.smooth import smooth_run
+    from swarmscan.run_folder import RunFolder
+
+    if not RunFolder(run_root).corrections.exists():
+        return {}
+    try:
+        return smooth_run(run_root, with_model=True)
+    except InputDataError as exc:
+        log.info("trajectories not smoothed on the model: %s", exc)
+        return {}
