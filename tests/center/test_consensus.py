@@ -108,6 +108,37 @@ def test_two_frames_meet_halfway_and_keep_their_mean():
     assert min(applied_at) >= 2.0 - 1e-9
 
 
+class OnceWrongLocalizer(FakeLocalizer):
+    """One of its searches of another's map goes wrong (a bad match on a low-texture roof): 1.4 m off."""
+
+    searches = 0
+    wrong_search = 1
+
+    def locate_in(self, other, gray, T, radius_px, max_view):
+        centre, n, m = super().locate_in(other, gray, T, radius_px, max_view)
+        self.searches += 1
+        return (centre + [-1.2, 0.7, 0.0] if self.searches == self.wrong_search else centre), n, m
+
+
+class LaterWrongLocalizer(OnceWrongLocalizer):
+    wrong_search = 3
+
+
+@pytest.mark.parametrize("localizer", [OnceWrongLocalizer, LaterWrongLocalizer])
+def test_a_map_observation_is_taken_only_once_a_later_one_of_the_pair_agrees(localizer):
+    e0, e1 = np.array([0.0, 0.3, 0.0]), np.array([0.15, -0.29, 0.05])
+    locs, cons, _ = _fly([e0, e1], lambda k, ids: ids, localizer=localizer)
+    assert cons.health()["unconfirmed"] >= 1 and cons.n_observations >= 2
+    assert np.linalg.norm(locs["d0"].e - locs["d1"].e) < 0.02
+    assert np.allclose(locs["d0"].e + locs["d1"].e, e0 + e1, atol=0.02)  # the wrong one moved nothing
+    for d in locs:
+        assert max(np.linalg.norm(s) for s in locs[d].shifts) < 0.35
+    # taken at once, as before, it pulls both frames by half a metre
+    locs, cons, _ = _fly([e0, e1], lambda k, ids: ids, localizer=OnceWrongLocalizer,
+                         config=ConsensusConfig(enabled=True, skip_first_s=0.0, confirm_map_observations=False))
+    assert max(np.linalg.norm(s) for s in locs["d0"].shifts) > 0.45
+
+
 def test_three_frames_go_to_their_common_mean():
     errors = [np.array([-0.06, 0.3, 0.0]), np.array([0.145, -0.288, 0.02]), np.array([0.172, 0.284, -0.03])]
     locs, cons, _ = _fly(errors, lambda k, ids: ids, t_end_s=40.0)

@@ -80,6 +80,16 @@ class ConsensusConfig:
     """Landmarks a drone triangulated in this long after its first frame are not offered to the others, seconds:
     the first row's map has the bootstrap's scale (3-5 % off until the climbs correct it), so the offsets found
     on it were 0.2-0.3 m off along the row where later ones were within 5 cm (replayed, seed 42)."""
+    confirm_map_observations: bool = True
+    """A map observation is used only once a later one of the same two drones (either way round) agrees with it
+    (within the 99.9 % point of their observation errors and the drift between them); until then it waits, for
+    ``confirm_window_s``. The first observation of a pair meets a prior as wide as the placements (0.3 m a drone),
+    so the filter's gate lets nearly anything through: on the `small` demo flight the only one taken, d0 on d1's
+    roof map with 21 landmarks, was 1.4 m from the truth's offset and made both drones worse (MAE 0.38 / 0.77 m;
+    README)."""
+    confirm_window_s: float = 120.0
+    """How long a map observation waits for another to agree with it, seconds (two drones' maps meet only where
+    their sub-areas touch: on `small` the observations of a pair came 24-58 s apart)."""
     max_offset_m: float = 2.0
     """An observation farther than this from what the filter expects is refused (a wrong match), metres."""
     snapshot_every_s: float = 2.0
@@ -116,6 +126,7 @@ class ConsensusConfig:
 
     def __post_init__(self) -> None:
         for name in ("placement_std_m", "height_std_m", "observation_std_m", "snapshot_every_s", "snapshot_window_s",
+                     "confirm_window_s",
                      "max_offset_m", "height_every_s", "baro_drift_std_m", "baro_drift_tau_s",
                      "height_observation_std_m"):
             if not getattr(self, name) > 0:
@@ -198,6 +209,8 @@ class MapConsensus:
         self._lock = threading.Lock()
         self._used = {"map": 0, "target": 0, "height": 0}
         self._refused = {"map": 0, "target": 0, "height": 0}
+        self._pending: dict[tuple[int, int], list[_Observation]] = {}  # per pair of drones, map observations waiting
+        self._unconfirmed = 0
 
     # ------------------------------------------------------------------ called from each drone's thread
     def before_update(self, drone_id: str, t_s: float) -> None:
@@ -318,14 +331,16 @@ class MapConsensus:
                 self.P[now, now] += c.baro_drift_std_m ** 2 * (1.0 - phi ** 2)
         self._t_filter_s = t_s if self._t_filter_s is None else max(self._t_filter_s, t_s)
 
-    def _observe(self, obs: _Observation) -> None:
-        c = self.config
-        self._predict(obs.t_s)
-        kind = "map" if obs.j >= 0 else ("target" if obs.j == -1 else "height")
+    @staticmethod
+    def _kind(obs: _Observation) -> str:
+        return "map" if obs.j >= 0 else ("target" if obs.j == -1 else "height")
+
+    def _measurement(self, obs: _Observation) -> tuple[np.ndarray, np.ndarray]:
+        """(z, H): what ``obs`` says of the state, in the frames as they are once every queued shift is taken."""
+        kind = self._kind(obs)
         di = self._drones[self.ids[obs.i]]
         inf = np.inf
         n = len(self.ids)
-        # in the frames as they are once every queued shift is taken
         mine = self._shift_until(di, inf) - self._shift_until(di, obs.t_s)
         H = np.zeros((3, self._m))
         H[:, 3 * obs.i:3 * obs.i + 3] = -np.eye(3)
@@ -340,6 +355,43 @@ class MapConsensus:
             H = H[2:]
             H[0, 3 * n + 2 * obs.i] = 1.0
             H[0, 3 * n + 2 * obs.i + 1] = -1.0
+        return z, H
+
+    def _confirmed(self, a: _Observation, b: _Observation) -> bool:
+        """Two map observations of the same pair of drones agree (each as e_high - e_low)."""
+        c = self.config
+        za, zb = self._measurement(a)[0], self._measurement(b)[0]
+        za, zb = (za if a.i < a.j else -za), (zb if b.i < b.j else -zb)
+        var = 2 * c.observation_std_m ** 2 + 2 * c.drift_m_per_sqrt_s ** 2 * abs(b.t_s - a.t_s)
+        return float(np.sum((za - zb) ** 2)) / var <= _CHI2_GATE[3]
+
+    def _observe(self, obs: _Observation) -> None:
+        c = self.config
+        if self._kind(obs) == "map" and c.confirm_map_observations:
+            pair = (min(obs.i, obs.j), max(obs.i, obs.j))
+            waiting = []
+            for old in self._pending.get(pair, []):
+                if obs.t_s - old.t_s <= c.confirm_window_s:
+                    waiting.append(old)
+                else:
+                    self._unconfirmed += 1
+                    log.debug("consensus: %s in %s's map at t=%.1f never confirmed: dropped", self.ids[old.i],
+                              self.ids[old.j], old.t_s)
+            agree = [old for old in waiting if self._confirmed(old, obs)]
+            self._pending[pair] = [old for old in waiting if not any(old is a for a in agree)]
+            if not agree:
+                self._pending[pair].append(obs)
+                return
+            for old in agree:
+                self._take(old, obs.t_s)
+        self._take(obs, obs.t_s)
+
+    def _take(self, obs: _Observation, t_now_s: float) -> None:
+        """Filter one observation; the shifts it calls for take effect ``lag_s`` after ``t_now_s``."""
+        c = self.config
+        self._predict(obs.t_s)
+        kind = self._kind(obs)
+        z, H = self._measurement(obs)
         y = z - H @ self.x
         std = {"map": c.observation_std_m, "target": c.targets.observation_std_m,
                "height": c.height_observation_std_m}[kind]
@@ -360,7 +412,7 @@ class MapConsensus:
         self.P = (np.eye(self._m) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         self._used[kind] += 1
-        t_eff = obs.t_s + c.lag_s
+        t_eff = t_now_s + c.lag_s
         for d in self.ids:
             k = self._drones[d].index
             e = self.x[3 * k:3 * k + 3].copy()
@@ -394,6 +446,7 @@ class MapConsensus:
     def health(self) -> dict:
         """Observations used and refused, and each drone's total shift (for the run's metrics)."""
         return {"observations": int(self._used["map"]), "refused": int(self._refused["map"]),
+                "unconfirmed": int(self._unconfirmed + sum(len(w) for w in self._pending.values())),
                 "target_observations": int(self._used["target"]), "target_refused": int(self._refused["target"]),
                 "height_observations": int(self._used["height"]), "height_refused": int(self._refused["height"]),
                 "target_scale_fixes": int(sum(dr.n_scale_fixes for dr in self._drones.values())),
