@@ -86,8 +86,8 @@ class ConsensusConfig:
     ``confirm_window_s``. The first observation of a pair meets a prior as wide as the placements (0.3 m a drone),
     so the filter's gate lets nearly anything through: on the `small` demo flight the only one taken, d0 on d1's
     roof map with 21 landmarks, was 1.4 m from the truth's offset and made both drones worse (MAE 0.38 / 0.77 m).
-    Flown: six `small` seeds, mean MAE 0.494 -> 0.384 m (three better, three worse); `paper` seeds 42 and 7
-    0.355 -> 0.324 and 0.727 -> 0.409 m; `paper-targets` seed 42 0.385 -> 0.405 m (README)."""
+    Flown: six `small` seeds, mean MAE 0.494 -> 0.384 m (three better, three worse); `paper` seeds 42, 7, 3
+    0.722 -> 0.516 m; `paper-targets` seeds 42 and 7 0.385 / 0.264 -> 0.405 / 0.274 m (README)."""
     confirm_window_s: float = 120.0
     """How long a map observation waits for another to agree with it, seconds (two drones' maps meet only where
     their sub-areas touch: on `small` the observations of a pair came 24-58 s apart)."""
