@@ -101,8 +101,7 @@ def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
     if have_err:
         ax_e.set_xlabel("time (s)")
         ax_e.set_ylabel("position error (cm)")
-        ax_e.set_title("Localisation error over time (mission frame, no alignment; solid: as flown, dashed: "
-                       "smoothed on the sightings, dotted: on the georeferenced model)")
+        ax_e.set_title("Localisation error over time (mission frame, no alignment)")
         ax_e.legend(fontsize=8)
         out.append(("Position error of the estimated trajectories", _fig_to_b64(fig_e)))
     else:
