@@ -1,0 +1,57 @@
+"""Where a flight's trajectory error lies: the share of flight time and of the MAE spent in front of the front and
+back facades, over the roof and in between, over one or more run folders together.
+
+    .venv/bin/python bench/bench_error_by_segment.py --run RUN [RUN ...]
+
+Each pose is placed by the *true* camera position against the mission's rough building box (``mission.json``):
+in front of the front facade (y below the box), of the back facade (y above it), over the roof (z above it),
+else elsewhere (the sides, the climbs round the box's edges, take-off and landing). For each, the mean error per
+axis and in norm, and its contribution to the MAE over every pose of every drone of every run. Reads the TUM
+trajectories only (``<drone>.est.tum`` against ``.gt.tum``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    from swarmscan.evaluation.trajectory import read_tum
+    from swarmscan.run_folder import RunFolder
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", type=Path, nargs="+", required=True, help="simulated run folders")
+    args = ap.parse_args()
+    sums: dict[str, list] = {k: [0, np.zeros(4)] for k in ("front", "back", "roof", "elsewhere")}
+    for root in args.run:
+        run = RunFolder(root)
+        box = json.loads(run.mission.read_text(encoding="utf-8"))["building"]
+        lo, hi = np.asarray(box["min"], float), np.asarray(box["max"], float)
+        for est_path in sorted(run.trajectories.glob("*.est.tum")):
+            drone = est_path.name[: -len(".est.tum")]
+            est, gt = read_tum(est_path), read_tum(run.trajectory(drone, "gt"))
+            g = np.stack([np.interp(est.t_s, gt.t_s, gt.positions[:, a]) for a in range(3)], axis=1)
+            e = est.positions - g
+            below_roof = g[:, 2] <= hi[2]
+            where = {"front": (g[:, 1] < lo[1]) & below_roof, "back": (g[:, 1] > hi[1]) & below_roof,
+                     "roof": g[:, 2] > hi[2]}
+            where["elsewhere"] = ~(where["front"] | where["back"] | where["roof"])
+            for k, m in where.items():
+                sums[k][0] += int(m.sum())
+                sums[k][1] += np.concatenate([np.abs(e[m]).sum(axis=0), [np.linalg.norm(e[m], axis=1).sum()]])
+    total = sum(n for n, _ in sums.values())
+    print(f"{len(args.run)} run(s), {total} poses: segment, share of time, mean |error| x / y / z / norm (m), "
+          "contribution to the MAE (m)")
+    for k, (n, s) in sums.items():
+        if n:
+            print(f"  {k:10s} {n / total:5.0%}   {s[0] / n:.3f} / {s[1] / n:.3f} / {s[2] / n:.3f} / {s[3] / n:.3f}"
+                  f"   {s[3] / total:.3f}")
+    print(f"  MAE {sum(s[3] for _, s in sums.values()) / total:.3f} m")
+
+
+if __name__ == "__main__":
+    main()
