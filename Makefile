@@ -40,8 +40,14 @@ test: setup
 	$(BIN)/ruff check src tests bench
 	$(BIN)/python -m pytest -q
 
+# benches that work on a flight or a recording you name (see each one's docstring): not run by `make bench`
+BENCH_ON_INPUT := bench/bench_after_flight.py bench/bench_consensus_offsets.py bench/bench_error_by_segment.py \
+	bench/bench_localizer_replay.py
+
 bench: setup
-	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@for b in bench/bench_*.py; do \
+	  case " $(BENCH_ON_INPUT) " in *" $$b "*) echo "== $$b: needs a run folder or recording, skipped"; continue;; esac; \
+	  echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build src/*.egg-info
