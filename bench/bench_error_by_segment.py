@@ -20,7 +20,7 @@ import numpy as np
 
 
 def main() -> None:
-    from swarmscan.evaluation.trajectory import read_tum
+    from swarmscan.evaluation.trajectory import associate, read_tum
     from swarmscan.run_folder import RunFolder
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -34,8 +34,9 @@ def main() -> None:
         for est_path in sorted(run.trajectories.glob("*.est.tum")):
             drone = est_path.name[: -len(".est.tum")]
             est, gt = read_tum(est_path), read_tum(run.trajectory(drone, "gt"))
-            g = np.stack([np.interp(est.t_s, gt.t_s, gt.positions[:, a]) for a in range(3)], axis=1)
-            e = est.positions - g
+            ie, ig = associate(est.t_s, gt.t_s)
+            g = gt.positions[ig]
+            e = est.positions[ie] - g
             below_roof = g[:, 2] <= hi[2]
             where = {"front": (g[:, 1] < lo[1]) & below_roof, "back": (g[:, 1] > hi[1]) & below_roof,
                      "roof": g[:, 2] > hi[2]}

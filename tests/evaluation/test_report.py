@@ -4,8 +4,9 @@ figure and the key figures, and a broken one does not stop it."""
 import logging
 
 import numpy as np
+import pytest
 
-from swarmscan.evaluation.report import trajectory_figures, write_report
+from swarmscan.evaluation.report import error_curves, trajectory_figures, write_report
 from swarmscan.geometry import Pose
 from swarmscan.run_folder import RunFolder, merge_metrics
 from swarmscan.trajectory_file import write_tum
@@ -30,6 +31,8 @@ def test_the_error_figure_and_the_key_figures_show_the_smoothed_trajectories(tmp
     merge_metrics(rf.metrics, "smoothing_with_model", {"d0": {"mae_m": 0.1, "std_m": 0.0, "max_m": 0.1}})
     captions = [c for c, _ in trajectory_figures(rf)]
     assert captions == ["Trajectories, true vs estimated", "Position error of the estimated trajectories"]
+    curves = {kind: e["mae_m"] for kind, _, _, e in error_curves(rf, "d0", rf.trajectory("d0", "gt"))}
+    assert curves == pytest.approx({"est": 0.3, "smoothed": 0.15, "photogrammetry": 0.1})
     html = write_report(rf.root).read_text(encoding="utf-8")
     assert "d0 MAE ± std, max, smoothed after the flight on the target sightings</td><td>0.150 ± 0.000 m, 0.150 m" \
         in html
@@ -41,5 +44,6 @@ def test_a_broken_smoothed_trajectory_leaves_the_rest_of_the_report(tmp_path, ca
     rf.trajectory("d0", "smoothed").write_text("not a trajectory\n", encoding="utf-8")
     with caplog.at_level(logging.WARNING):
         assert len(trajectory_figures(rf)) == 2  # the error figure still has the flown trajectory
+        assert [kind for kind, *_ in error_curves(rf, "d0", rf.trajectory("d0", "gt"))] == ["est"]
     assert "smoothed trajectory errors of d0 unavailable" in caplog.text
     assert write_report(rf.root).exists()

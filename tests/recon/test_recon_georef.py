@@ -85,13 +85,10 @@ def rendered_facade(tmp_path_factory):
 
     from swarmscan.geometry import CameraIntrinsics
     from swarmscan.sim.render import make_renderer
-    from swarmscan.sim.scenario import Scenario
+    from swarmscan.sim.scenario import load_scenario
     from swarmscan.sim.world import build_world
 
-    plates = [(0, [1.2, -0.02, 1.4]), (1, [3.6, -0.02, 1.4]), (2, [3.9, -0.02, 3.7])]
-    scenario = Scenario.from_dict({"extends": "small", "name": "small-georef", "world": {"targets": [
-        {"id": i, "center_m": c, "facing": "-y", "size_m": 0.6} for i, c in plates]}})
-    world = build_world(scenario.world_config())
+    world = build_world(load_scenario("small-targets").world_config())
     renderer = make_renderer(world)
     K = CameraIntrinsics.from_fov(640, 480, np.radians(75.0))
     root = tmp_path_factory.mktemp("georef_images")

@@ -378,8 +378,10 @@ class MapConsensus:
                     self._unconfirmed += 1
                     log.debug("consensus: %s in %s's map at t=%.1f never confirmed: dropped", self.ids[old.i],
                               self.ids[old.j], old.t_s)
-            agree = [old for old in waiting if self._confirmed(old, obs)]
-            self._pending[pair] = [old for old in waiting if not any(old is a for a in agree)]
+            agree, still = [], []
+            for old in waiting:
+                (agree if self._confirmed(old, obs) else still).append(old)
+            self._pending[pair] = still
             if not agree:
                 self._pending[pair].append(obs)
                 return

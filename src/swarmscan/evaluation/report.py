@@ -47,9 +47,26 @@ _TRAJECTORY_KINDS = (("est", "-", "as flown"), ("smoothed", "--", "smoothed afte
 """The estimated trajectories a run folder may hold, with their line style and name in the error figure."""
 
 
+def error_curves(rf: RunFolder, drone: str, gt) -> list[tuple[str, str, str, dict]]:
+    """(kind, line style, name, ``trajectory_errors``) of each of ``drone``'s estimated trajectories in the run
+    folder (as flown, smoothed, on the model), for the error figure; a broken file is logged and left out."""
+    from swarmscan.evaluation.trajectory import trajectory_errors
+
+    out = []
+    for kind, style, what in _TRAJECTORY_KINDS:
+        path = rf.trajectory(drone, kind)
+        if not path.exists():
+            continue
+        try:
+            out.append((kind, style, what, trajectory_errors(path, gt)))
+        except Exception as exc:  # noqa: BLE001 - a broken file must not stop the report
+            log.warning("report: %s trajectory errors of %s unavailable: %s", kind, drone, exc)
+    return out
+
+
 def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
     """(caption, base64 PNG): top view and height of true vs estimated paths; position error over time."""
-    from swarmscan.evaluation.trajectory import read_tum, trajectory_errors
+    from swarmscan.evaluation.trajectory import read_tum
 
     if not rf.trajectories.is_dir():
         return []
@@ -72,15 +89,7 @@ def trajectory_figures(rf: RunFolder) -> list[tuple[str, str]]:
             pg = gt.positions
             ax_xy.plot(pg[:, 0], pg[:, 1], "-", color=col, lw=1.5, label=f"{d} true")
             ax_z.plot(gt.t_s, pg[:, 2], "-", color=col, lw=1.5)
-            for kind, style, what in _TRAJECTORY_KINDS:
-                path = rf.trajectory(d, kind)
-                if not path.exists():
-                    continue
-                try:
-                    e = trajectory_errors(path, gt)
-                except Exception as exc:  # noqa: BLE001 - a broken file must not stop the report
-                    log.warning("report: %s trajectory errors of %s unavailable: %s", kind, d, exc)
-                    continue
+            for kind, style, what, e in error_curves(rf, d, gt):
                 ax_e.plot(e["t_s"], np.asarray(e["errors_m"]) * 100, style, color=col, lw=1 if kind != "est" else 1.3,
                           label=f"{d} {what}: MAE {e['mae_m'] * 100:.1f} ± {e['std_m'] * 100:.1f} cm")
                 have_err = True

@@ -29,7 +29,8 @@ from swarmscan.sim.wind import WindConfig
 
 log = logging.getLogger(__name__)
 
-PRESETS = ("paper", "paper-sides", "paper-targets", "paper-targets-dense", "small", "tello-300x200x50")
+PRESETS = ("paper", "paper-sides", "paper-targets", "paper-targets-dense", "small", "small-targets",
+           "tello-300x200x50")
 """Names of the scenario files shipped with the package."""
 
 
