@@ -95,6 +95,8 @@ def main() -> None:
                          "default: its default)")
     ap.add_argument("--consensus-set", action="append", default=[], metavar="[SECTION.]FIELD=VALUE",
                     help="override a ConsensusConfig field, e.g. height_reference=true or targets.min_markers=1")
+    ap.add_argument("--center-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a CenterConfig field, e.g. localizer_threads=false")
     ap.add_argument("--targets", choices=("on", "off"), default="on",
                     help="hand the center the survey of the scenario's targets, if it has any (paper-targets)")
     ap.add_argument("--out", help="run folder (default: a temporary folder)")
@@ -105,6 +107,7 @@ def main() -> None:
         localizer = localizer_with_overrides(args.localizer)
         consensus = config_with_overrides(args.consensus_set, ConsensusConfig(), "--consensus-set",
                                           "height_reference=true")
+        center = config_with_overrides(args.center_set, CenterConfig(), "--center-set", "localizer_threads=false")
     except (ConfigError, TypeError, ValueError) as exc:  # a bad field name or value: one line, exit 2
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
@@ -113,10 +116,10 @@ def main() -> None:
     if args.consensus:
         consensus = replace(consensus, enabled=args.consensus == "on")
     opts = SimulationOptions(mode="lockstep", localizer=localizer, use_targets=args.targets == "on",
-                             center=replace(CenterConfig(), consensus=consensus))
+                             center=replace(center, consensus=consensus))
     flight = run_simulation(scenario, out, opts)
     changes = (args.set + args.localizer + ([f"consensus {args.consensus}"] if args.consensus else [])
-               + [f"consensus {a}" for a in args.consensus_set]
+               + [f"consensus {a}" for a in args.consensus_set] + [f"center {a}" for a in args.center_set]
                + (["targets off"] if args.targets == "off" else []))
     print(f"scenario {scenario.name} with {', '.join(changes) or 'no change'}: run folder {out}, "
           f"{time.perf_counter() - t0:.0f} s wall")
