@@ -401,3 +401,20 @@ def test_the_window_adjustment_runs_on_the_rendered_snake_within_the_localizers_
           f"{err_default.mean():.3f} m (max {err_default.max():.3f}) without")
     assert h["window_adjustments"] >= 0.5 * loc.vo.n_keyframes and h["window_adjustments_refused"] <= 2
     assert err.mean() < 0.20 and err.max() < 0.50
+
+
+def test_a_run_of_refused_pnp_positions_is_counted_and_timed_for_the_metrics():
+    """A map the filter disagrees with is gated out frame after frame (the drone flies on the flow meanwhile):
+    health() says how often and for how long at most, the one thing that tells such a stretch from the outside."""
+    loc = _bare_localizer()
+    p0 = loc.kf.position
+    for k, t in enumerate((10.0, 10.2, 10.4, 10.6)):
+        loc._t_s = t
+        loc._fuse_pnp(loc.R_world_cam, p0 + np.array([2.0, 0.0, 0.0]), 0.03)
+        assert loc.n_pnp_refused == k + 1
+    loc._t_s = 10.8
+    loc._fuse_pnp(loc.R_world_cam, loc.kf.position, 0.03)  # agrees: taken, the run ends
+    loc._t_s = 11.0
+    loc._fuse_pnp(loc.R_world_cam, p0 + np.array([2.0, 0.0, 0.0]), 0.03)
+    h = loc.health()
+    assert h["pnp_refused"] == 5 and h["longest_pnp_refusal_s"] == pytest.approx(0.6)

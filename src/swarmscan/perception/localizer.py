@@ -335,6 +335,11 @@ class DroneLocalizer:
         """Landmark positions refined from a longer baseline (``LocalizerConfig.retriangulate``)."""
         self.n_anchors_refused = 0
         """Anchor poses refused by their gate (the re-found landmarks are then not used)."""
+        self.n_pnp_refused = 0
+        """PnP positions on the tracked landmarks the filter gated out (it then flew on the flow)."""
+        self.longest_pnp_refusal_s = 0.0
+        """The longest run of consecutive frames whose PnP position was refused, seconds (first to last)."""
+        self._pnp_refused_since_s: float | None = None
         self._p_prev: np.ndarray | None = None
         self._fix_ref: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, xy, raw flow disp) at a fix
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
@@ -657,8 +662,14 @@ class DroneLocalizer:
         """Fuse a PnP camera centre on the tracked landmarks; returns it as it is in the map afterwards (the
         tracked map may be rescaled)."""
         self.R_world_cam = R_wc
+        t_s = self._t_s or 0.0
         if self.kf.update_position(c_world, np.eye(3) * std_m ** 2):
+            self._pnp_refused_since_s = None
             return self._learn_flow_scale_and_height(c_world)
+        self.n_pnp_refused += 1
+        if self._pnp_refused_since_s is None:
+            self._pnp_refused_since_s = t_s
+        self.longest_pnp_refusal_s = max(self.longest_pnp_refusal_s, t_s - self._pnp_refused_since_s)
         logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", self._t_s or 0.0,
                      np.round(c_world - self.kf.position, 3), np.round(np.sqrt(np.diag(self.kf.position_cov)), 3))
         return c_world
@@ -1169,6 +1180,8 @@ class DroneLocalizer:
             "filter_observations_refused": int(self.kf.n_rejected),
             "anchors_fused": int(self.n_anchors),
             "anchors_refused": int(self.n_anchors_refused),
+            "pnp_refused": int(self.n_pnp_refused),
+            "longest_pnp_refusal_s": round(float(self.longest_pnp_refusal_s), 1),
             "wall_fixes": int(h.n_wall_fixes) if h is not None else 0,
             "line_fixes": int(h.n_line_fixes) if h is not None else 0,
             "flow_scale": float(self.flow_scale),

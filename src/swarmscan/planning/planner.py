@@ -102,7 +102,8 @@ class PlanRequest:
     single-sortie plans only). See :attr:`swarmscan.planning.trajectory.ScanGeometry.scale_climb_m`."""
     home_looks_at_map: bool = True
     """On the way home over the building, look at what was mapped (the last facade on the climb, the roof
-    straight down across it) rather than ahead. See :attr:`swarmscan.planning.trajectory.ScanGeometry.home_looks_at_map`."""
+    straight down across it) rather than ahead.
+    See :attr:`swarmscan.planning.trajectory.ScanGeometry.home_looks_at_map`."""
 
     def resolved_camera(self) -> CameraIntrinsics:
         if self.camera is not None:
