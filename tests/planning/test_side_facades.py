@@ -40,33 +40,14 @@ def _digest(m) -> str:
      "e46b039ca934553a", 952.101),
 ])
 def test_without_side_facades_the_plan_is_the_papers_as_before(kw, digest, length):
-    """Digests and lengths recorded from the planner before side facades existed (commit aad20d5), the way home
-    looking ahead as it did then."""
-    m = plan_mission(_req(side_facades=False, home_looks_at_map=False, **kw))
+    """Digests and lengths recorded from the planner before side facades existed (commit aad20d5)."""
+    m = plan_mission(_req(side_facades=False, **kw))
     assert _digest(m) == digest
     assert m.drones[0].path_length_m == pytest.approx(length, abs=1e-3)
     assert not any(w.segment in ("left", "right") for d in m.drones for w in d.waypoints)
     assert all(np.allclose(d.airspace.min[0], d.subarea.min[0]) and np.allclose(d.airspace.max[0], d.subarea.max[0])
                for d in m.drones)
     assert m.parameters.side_facades is False
-
-
-def test_the_way_home_over_the_roof_looks_at_the_facade_then_down_at_the_roof():
-    """Same points as the way home looking ahead; the climb keeps the back facade's view, the crossing is at nadir,
-    and only the landing point has the start's attitude."""
-    now, before = (plan_mission(_req(side_facades=False, home_looks_at_map=h)) for h in (True, False))
-    assert now.parameters.home_looks_at_map and not before.parameters.home_looks_at_map
-    for d, d0 in zip(now.drones, before.drones, strict=True):
-        assert [w.segment for w in d.waypoints] == [w.segment for w in d0.waypoints]
-        assert np.allclose([w.position for w in d.waypoints], [w.position for w in d0.waypoints])
-        home = [i for i, w in enumerate(d.waypoints) if w.segment == "return"]
-        last_scan = d.waypoints[home[0] - 1]
-        climb, across, land = (d.waypoints[i] for i in home)
-        assert last_scan.segment == "back" and climb.position[2] > last_scan.position[2] + 30
-        assert (climb.yaw_deg, climb.pitch_deg) == (last_scan.yaw_deg, last_scan.pitch_deg) == (-90.0, 0.0)
-        assert (across.yaw_deg, across.pitch_deg) == (-90.0, -90.0)
-        assert (land.yaw_deg, land.pitch_deg) == (d.waypoints[0].yaw_deg, 0.0)
-        assert all(w.pitch_deg == 0.0 for i, w in enumerate(d0.waypoints) if i in home)
 
 
 def test_only_the_outer_drones_fly_the_side_facades_and_the_middle_one_is_unchanged():

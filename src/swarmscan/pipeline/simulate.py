@@ -85,8 +85,7 @@ def plan_for_scenario(scenario, building_box):
                       distance_m=m.distance_m, overlap=m.overlap, battery_s=m.battery_s, gap_m=m.gap_m,
                       camera=scenario.camera, footprint_model=m.footprint_model,
                       takeoff_height_m=m.takeoff_height_m, min_separation_m=m.min_separation_m,
-                      side_facades=m.side_facades, scale_climb_m=m.scale_climb_m,
-                      home_looks_at_map=m.home_looks_at_map)
+                      side_facades=m.side_facades, scale_climb_m=m.scale_climb_m)
     return plan_mission(req)
 
 

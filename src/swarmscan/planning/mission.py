@@ -152,9 +152,6 @@ class PlanParameters:
     """Time on the ground between two sorties of a drone."""
     scale_climb_m: float = 0.0
     """Height of the climb before the first row that measures the map's scale (0: none)."""
-    home_looks_at_map: bool = False
-    """The way home looks at the last facade (climbing) and down at the roof (crossing); False in files from
-    before, whose way home looked ahead."""
 
     @property
     def distance_m(self) -> float:

@@ -100,10 +100,6 @@ class PlanRequest:
     """Climb this far straight up before the first row and come back down, camera on the facade, so the
     barometer measures the monocular map's scale before the first row is flown (0: none, as in the paper;
     single-sortie plans only). See :attr:`swarmscan.planning.trajectory.ScanGeometry.scale_climb_m`."""
-    home_looks_at_map: bool = True
-    """On the way home over the building, look at what was mapped (the last facade on the climb, the roof
-    straight down across it) rather than ahead.
-    See :attr:`swarmscan.planning.trajectory.ScanGeometry.home_looks_at_map`."""
 
     def resolved_camera(self) -> CameraIntrinsics:
         if self.camera is not None:
@@ -173,7 +169,7 @@ def validate(req: PlanRequest) -> None:
         raise ConfigError(f"scale climb {req.scale_climb_m} must be a finite number >= 0 metres (0: none)")
     if not (req.battery_swap_s >= 0.0) or math.isinf(req.battery_swap_s):
         raise ConfigError(f"battery swap time {req.battery_swap_s} must be >= 0 seconds")
-    for name in ("side_facades", "corner_captures", "bridge_captures", "split_by_battery", "home_looks_at_map"):
+    for name in ("side_facades", "corner_captures", "bridge_captures", "split_by_battery"):
         if not isinstance(getattr(req, name), (bool, np.bool_)):
             raise ConfigError(f"{name} must be true or false, got {getattr(req, name)!r}")
     if req.base_m is not None:
@@ -197,7 +193,7 @@ def scan_geometry(req: PlanRequest, camera: CameraIntrinsics) -> ScanGeometry:
     lowest = min(req.takeoff_height_m, b / 2.0)
     return ScanGeometry(req.distance_m, (a, b), roof_fp, offset, req.overlap, o_h, req.yaw_offset_deg,
                         req.roof_pitch_deg, lowest, BRIDGE_PITCHES_DEG if req.bridge_captures else (),
-                        bool(req.corner_captures), float(req.scale_climb_m), bool(req.home_looks_at_map))
+                        bool(req.corner_captures), float(req.scale_climb_m))
 
 
 def sides_of(k: int, n_drones: int, side_facades: bool) -> tuple[str, ...]:
@@ -376,8 +372,7 @@ def plan_mission(req: PlanRequest) -> Mission:
         takeoff_height_m=geo.takeoff_height_m, min_separation_m=sep, split_by_battery=req.split_by_battery,
         W_f_m=W[0], W_r_m=W[1], W_b_m=W[2], W_s_m=W_s, side_facades=bool(req.side_facades),
         spiral_turns_formula5=fm.max_turns_multi(resource, size[0], size[1], size[2], n),
-        battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0, scale_climb_m=geo.scale_climb_m,
-        home_looks_at_map=geo.home_looks_at_map)
+        battery_swap_s=req.battery_swap_s if req.split_by_battery else 0.0, scale_climb_m=geo.scale_climb_m)
     deconf = report.to_dict()
     deconf["limit_m"] = sep
     if req.split_by_battery and W[0] is None:

@@ -93,13 +93,6 @@ class ScanGeometry:
     optical flow (a few per cent off on a low-cost drone) until the barometer sees a climb, and the first row is
     flown before the first climb — its end came out up to ~1 m off on a 20 m row. Over a climb of several
     metres the barometer's change is metric to about a per cent."""
-    home_looks_at_map: bool = True
-    """On the way home over the building the camera looks at what the drone has mapped: the climb keeps the last
-    scan's attitude (the facade just scanned), the crossing looks straight down (the roof), and only the descent
-    looks as at the start (the first facade). Why: the way home is flown on the estimate like the scan, and
-    looking ahead at the start's attitude all the way the camera saw the sky and the far neighbours for its ~90 s:
-    the estimate then drifted on the optical flow alone (``paper-targets`` seed 42, 0.2 -> 0.6 m by the landing).
-    False: the start's attitude all the way, as before."""
 
     @property
     def H_max_m(self) -> float:
@@ -380,17 +373,13 @@ def ring_route(p: np.ndarray, q: np.ndarray, grid: ScanGrid) -> list[np.ndarray]
 
 
 def route(p: np.ndarray, q: np.ndarray, grid: ScanGrid, x_range: tuple[float, float], z_transit_m: float,
-          segment: str, yaw_deg: float, pitch_deg: float, depart: RawPoint | None = None) -> list[RawPoint]:
+          segment: str, yaw_deg: float, pitch_deg: float) -> list[RawPoint]:
     """Intermediate points (excluding p and q) of a safe leg from p to q.
 
     Straight when both ends are on the same outer side of the building (front or back plane or beyond)
     and inside the drone's x range; otherwise up to the crossing height, across, and down. Legs that
     leave the drone's x range cross at ``z_transit_m`` (above every scan airspace). When the grid has side
     facades and one end is on a side facade, both on the ring at distance D: round the ring (:func:`ring_route`).
-
-    The camera looks as at q (``yaw_deg``, ``pitch_deg``) all the way, except that with ``depart`` (the point the
-    leg leaves, on the way home with :attr:`ScanGeometry.home_looks_at_map`) the climb keeps its attitude and the
-    crossing looks straight down with its yaw.
     """
     if grid.sides and on_ring(p, grid) and on_ring(q, grid) and (_is_side(p, grid) or _is_side(q, grid)):
         return [RawPoint(x, yaw_deg, pitch_deg, segment, False) for x in ring_route(p, q, grid)]
@@ -403,18 +392,12 @@ def route(p: np.ndarray, q: np.ndarray, grid: ScanGrid, x_range: tuple[float, fl
     z = grid.z_safe_m if inside else z_transit_m
     pts = []
     if p[2] < z - _EPS:
-        pts.append((np.array([p[0], p[1], z]), "climb"))
+        pts.append(np.array([p[0], p[1], z]))
     if np.hypot(q[0] - p[0], q[1] - p[1]) > _EPS:
-        pts.append((np.array([q[0], q[1], max(z, q[2])]), "across"))
-    if pts and np.linalg.norm(pts[-1][0] - q) < _EPS:
+        pts.append(np.array([q[0], q[1], max(z, q[2])]))
+    if pts and np.linalg.norm(pts[-1] - q) < _EPS:
         pts.pop()
-
-    def attitude(leg: str) -> tuple[float, float]:
-        if depart is None:
-            return yaw_deg, pitch_deg
-        return (depart.yaw_deg, depart.pitch_deg) if leg == "climb" else (depart.yaw_deg, -90.0)
-
-    return [RawPoint(x, *attitude(leg), segment, False) for x, leg in pts]
+    return [RawPoint(x, yaw_deg, pitch_deg, segment, False) for x in pts]
 
 
 def path_length_m(points: list[RawPoint]) -> float:
@@ -436,8 +419,7 @@ def join(parts: list[list[RawPoint]], grid: ScanGrid, x_range: tuple[float, floa
         if not part:
             continue
         a, b = out[-1], part[0]
-        depart = a if seg == "return" and grid.geometry.home_looks_at_map else None
-        out.extend(route(a.position, b.position, grid, x_range, z_transit_m, seg, b.yaw_deg, b.pitch_deg, depart))
+        out.extend(route(a.position, b.position, grid, x_range, z_transit_m, seg, b.yaw_deg, b.pitch_deg))
         if np.linalg.norm(out[-1].position - b.position) < _EPS and not out[-1].capture:
             out.pop()
         out.extend(part)

@@ -247,9 +247,6 @@ class MissionConfig:
     """The outer drones also scan the side facades (x ends; not in the paper, which leaves them unseen)."""
     scale_climb_m: float = 0.0
     """Climb before the first row that lets the barometer fix the map's scale, metres (0: none, as in the paper)."""
-    home_looks_at_map: bool = True
-    """On the way home over the building the camera looks at the facade just scanned (climbing) and down at the
-    roof (crossing), not ahead (:attr:`swarmscan.planning.trajectory.ScanGeometry.home_looks_at_map`)."""
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.reserve_fraction < 1.0):
