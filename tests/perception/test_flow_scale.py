@@ -109,7 +109,7 @@ def test_baro_windows_are_handed_on_one_by_one_without_global_corrections():
     from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
 
     rng = np.random.default_rng(0)
-    obs = BaroScaleObserver(ScaleConfig())
+    obs = BaroScaleObserver(ScaleConfig(whole_climbs=False))  # short windows: several in one climb
     returned, windows = _climb(obs, 1.03, rng)
     assert all(r is None for r in returned)  # the observer corrects nothing itself
     assert len(windows) >= 3 and obs.total_correction == 1.0
@@ -128,7 +128,7 @@ def test_a_pose_moved_onto_the_older_map_mid_climb_is_not_taken_for_climbing():
     from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
 
     def first_window(shift_buffer: bool) -> float:
-        obs = BaroScaleObserver(ScaleConfig())
+        obs = BaroScaleObserver(ScaleConfig(whole_climbs=False))  # the anchor falls inside the first short window
         dz = 0.0
         for k in range(250):
             t = k / 25.0
@@ -148,7 +148,7 @@ def test_a_pose_moved_onto_the_older_map_mid_climb_is_not_taken_for_climbing():
 def test_global_corrections_still_rescale_about_the_start_when_asked():
     from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
 
-    obs = BaroScaleObserver(ScaleConfig(global_corrections=True))
+    obs = BaroScaleObserver(ScaleConfig(global_corrections=True, whole_climbs=False))
     returned, _ = _climb(obs, 1.03, np.random.default_rng(1))
     factors = [r for r in returned if r is not None]
     assert factors and abs(float(np.prod(factors)) - 1.0 / 1.03) < 0.015

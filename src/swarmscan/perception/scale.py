@@ -42,15 +42,19 @@ class ScaleConfig:
     """Corrections smaller than this relative amount are not applied."""
     max_correction: float = 0.15
     """A window implying a larger relative scale error than this is treated as an outlier."""
-    whole_climbs: bool = False
+    whole_climbs: bool = True
     """One window per climb: the window closes when the climb is over (the visual height rose less than
     ``climb_end_m`` in the last second) rather than as soon as it spans ``min_climb_m``, and it may be up to
     ``climb_window_s`` long. Why: at 25 Hz the barometer's white noise (5 cm per sample) puts a window of
     ``min_climb_m`` = 0.8 m climbed in ~1 s off by ~4 % in slope on its own, so a 4.5 m climb cut into five such
     windows told the map's scale to ~2.5 %, where one window over all of it tells it to ~1.2 % (the drift over
-    the climb's few seconds, ``window_height_std_m``, then dominates). Off: replayed on the paper scenario
-    (consensus off, 0-200 s) it brought seed 42's learnt flow scales within 0.14 % of the truth (0.37 % by default)
-    yet its MAE went 0.350 -> 0.368 m; seed 7's 0.440 -> 0.425 m. Mixed, so not yet on."""
+    the climb's few seconds, ``window_height_std_m``, then dominates). The flow's scale is learnt from the climbs,
+    and the roof, which has none, flies on it. Flown on six seeds of ``paper-targets`` side by side with the short
+    windows (``bench/bench_error_budget.py --scenario paper-targets --set seed=N --localizer
+    scale.whole_climbs=BOOL``, seeds 42, 7, 3, 11, 5, 21): mean MAE 0.323 -> 0.285 m, five seeds better, the worst
+    drone 0.462 -> 0.365 m, the largest maximum 1.41 -> 1.27 m; the mean error over the back facade 0.42 -> 0.33 m,
+    over the roof 0.29 -> 0.27 m. (Replayed open loop on the paper scenario's first 200 s before: seed 42 0.350 ->
+    0.368 m, seed 7 0.440 -> 0.425 m.)"""
     climb_window_s: float = 10.0
     """With ``whole_climbs``: the longest a window may be, seconds (a climb and a little level flight either side)."""
     climb_end_m: float = 0.1

@@ -63,7 +63,13 @@ class TargetConfig:
     first sightings measured 1-3.6 % and later ones ~1 % either way (a 60 s flight's debug log), and flown on two
     seeds it was mixed (seed 42 MAE 0.345 / 0.414 / 0.397 -> 0.254 / 0.460 / 0.206 m, seed 11 0.286 / 0.287 /
     0.281 -> 0.304 / 0.320 / 0.303 m): each measurement rescales a whole piece about wherever the camera is, and a
-    piece's scale error is not uniform."""
+    piece's scale error is not uniform. Flown again on six seeds side by side (twenty-third session,
+    ``--consensus-set targets.observe_map_scale=true``, the short climb windows of then): it does what it is for,
+    the first rows (flown 1-4.4 % off on the bootstrap's scale) come right at the first sightings, and the mean
+    error in front of the front facade went 0.28 -> 0.23 m on every seed; the whole flight 0.323 -> 0.297 m (three
+    seeds better, one the same, two worse). With the whole-climb windows now on (``ScaleConfig.whole_climbs``,
+    0.285 m alone) it did not add: six seeds 0.285 -> 0.293 m, three better and three worse (the front 0.26 ->
+    0.23 m, the roof 0.27 -> 0.29 m): still off."""
     calibrate_flow_scale: bool = False
     """Fixes also measure the drone's optical-flow scale: the raw flow integrated between two fixes far enough
     apart against their displacement (:meth:`DroneLocalizer.calibrate_flow_on_fix`). The map's horizontal scale
