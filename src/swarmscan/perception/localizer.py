@@ -670,7 +670,7 @@ class DroneLocalizer:
         if self._pnp_refused_since_s is None:
             self._pnp_refused_since_s = t_s
         self.longest_pnp_refusal_s = max(self.longest_pnp_refusal_s, t_s - self._pnp_refused_since_s)
-        logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", self._t_s or 0.0,
+        logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", t_s,
                      np.round(c_world - self.kf.position, 3), np.round(np.sqrt(np.diag(self.kf.position_cov)), 3))
         return c_world
 

@@ -65,7 +65,7 @@ class TargetConfig:
     0.281 -> 0.304 / 0.320 / 0.303 m): each measurement rescales a whole piece about wherever the camera is, and a
     piece's scale error is not uniform. Flown again on six seeds side by side (twenty-third session,
     ``--consensus-set targets.observe_map_scale=true``, the short climb windows of then): it does what it is for,
-    the first rows (flown 1-4.4 % off on the bootstrap's scale) come right at the first sightings, and the mean
+    the first rows (flown up to 4.9 % off on the bootstrap's scale) come right at the first sightings, and the mean
     error in front of the front facade went 0.28 -> 0.23 m on every seed; the whole flight 0.323 -> 0.297 m (three
     seeds better, one the same, two worse). With the whole-climb windows now on (``ScaleConfig.whole_climbs``,
     0.285 m alone) it did not add: six seeds 0.285 -> 0.293 m, three better and three worse (the front 0.26 ->
