@@ -13,8 +13,9 @@ window's start and every frame and telemetry batch it received in the window; th
 the truth. ``replay`` restores each snapshot, gives it a variant of its configuration (``[section.]field=value``
 as for ``bench_error_budget.py --localizer``), feeds it the recorded inputs and scores it against the truth:
 MAE and maximum of the position error, the drift (the mean error over the last 3 s minus the first second's),
-the heading error over the last 3 s (camera yaw, estimate minus truth), the flow scale learnt by the end,
-and the depth of the landmarks it triangulates against the true surface (median of estimated over true depth,
+the heading error over the last 3 s (camera yaw, estimate minus truth), the flow scale learnt by the end, the
+longest run of PnP positions the filter refused (seconds, flown on the flow alone), and the depth of the
+landmarks it triangulates against the true surface (median of estimated over true depth,
 the true depth ray-cast through the landmark's pixel from the true camera: below 1, the map is too small). The
 empty variant (``""``, printed "(defaults)") is the recorded flight itself, to the digit, as long as the code has not
 changed since recording: a check that the replay is faithful (a warning says when it is not).
@@ -254,6 +255,7 @@ def replay_segment(segment: dict, truth: _Truth, overrides: list[str]) -> dict:
             "depth_ratio_median": float(np.median(finite)) if finite.size else float("nan"),
             "from_flown_m": float(np.max(gaps)) if gaps else float("nan"),
             "flow_scale_end": float(loc.flow_scale),
+            "longest_pnp_refusal_s": float(loc.longest_pnp_refusal_s),
             "depth_ratio_spread": float(np.percentile(finite, 90) - np.percentile(finite, 10)) if finite.size
             else float("nan")}
 
@@ -270,7 +272,7 @@ def replay(args) -> None:
     truth = _Truth(folder / "run")
     scores: dict[tuple[int, str], dict] = {}
     print(f"{'segment':10s} {'variant':44s} {'MAE m':>6s} {'max m':>6s} {'drift m':>7s} "
-          f"{'yaw end deg':>11s} {'depth est/true (p90-p10)':>24s} {'flow scale':>10s}")
+          f"{'yaw end deg':>11s} {'depth est/true (p90-p10)':>24s} {'flow scale':>10s} {'PnP refused s':>13s}")
     for path in paths:
         with open(path, "rb") as f:
             segment = pickle.load(f)
@@ -282,7 +284,7 @@ def replay(args) -> None:
             scores[(i, path.stem)] = s
             print(f"{path.stem:10s} {' '.join(v) or '(defaults)':44s} {s['mae_m']:6.3f} {s['max_m']:6.3f} "
                   f"{s['drift_m']:7.3f} {s['yaw_end_deg']:+11.2f} {s['depth_ratio_median']:12.3f} "
-                  f"({s['depth_ratio_spread']:.3f}) {s['flow_scale_end']:10.4f}"
+                  f"({s['depth_ratio_spread']:.3f}) {s['flow_scale_end']:10.4f} {s['longest_pnp_refusal_s']:13.1f}"
                   f"   {time.perf_counter() - t_wall:.0f} s", flush=True)
             if not v and s["from_flown_m"] > 1e-5:
                 print(f"  warning: replayed with the defaults, {path.stem} is up to {s['from_flown_m']:.2g} m from the "
