@@ -43,10 +43,13 @@ test: setup
 # benches that work on a flight or a recording you name (see each one's docstring): not run by `make bench`
 BENCH_ON_INPUT := bench/bench_after_flight.py bench/bench_consensus_offsets.py bench/bench_error_by_segment.py \
 	bench/bench_localizer_replay.py
+# benches that fly many flights into a folder you name (hours): not run by `make bench` either
+BENCH_LONG := bench/bench_seeds.py
 
 bench: setup
 	@for b in bench/bench_*.py; do \
 	  case " $(BENCH_ON_INPUT) " in *" $$b "*) echo "== $$b: needs a run folder or recording, skipped"; continue;; esac; \
+	  case " $(BENCH_LONG) " in *" $$b "*) echo "== $$b: flies many flights into --out, skipped"; continue;; esac; \
 	  echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
