@@ -7,7 +7,8 @@ A closed-loop flight is chaotic: the same code and seed fly the same flight to t
 change of the estimator moves a drone's MAE by ±0.1 m on some seeds, either way. One flight per option says
 nothing; the same seeds flown with and without it, paired, do. Each ``--variant "LABEL: ARGS"`` is flown on
 every seed by ``bench/bench_error_budget.py ARGS --set seed=N`` (``--jobs`` at a time; a run folder that already
-has its metrics is not flown again, so an interrupted comparison resumes), and the table gives each seed's mean
+has its metrics is not flown again, so an interrupted comparison resumes; one holding a flight without its
+metrics — still flying elsewhere, or failed — is refused rather than flown into), and the table gives each seed's mean
 MAE over the drones, each variant's mean, worst drone and largest error, and its difference from the first
 variant seed by seed: mean ± standard error and on how many seeds it was lower.
 """
@@ -43,7 +44,7 @@ def _variants(texts: list[str]) -> list[tuple[str, list[str]]]:
         label = label.strip()
         if not sep or not label or not label.replace("-", "").replace("_", "").isalnum():
             _fail(f"--variant {t!r}: expected \"LABEL: ARGS\" with a label of letters, digits, - or _ "
-                             "(e.g. \"base:\" or \"cusum: --localizer flow_scale.detect_scale_changes=true\")")
+                  "(e.g. \"base:\" or \"cusum: --localizer flow_scale.detect_scale_changes=true\")")
         out.append((label, shlex.split(args)))
     if len({label for label, _ in out}) != len(out):
         _fail("--variant: each label must be different")
@@ -54,6 +55,9 @@ def _fly(scenario: str, seed: int, args: list[str], out: Path) -> Path:
     """One flight by bench_error_budget.py into ``out`` (skipped if its metrics are there); returns ``out``."""
     if (out / "metrics.json").exists():
         return out
+    if out.exists() and any(out.iterdir()):  # a flight still writing there, or one that failed: not ours to mix
+        raise SystemExit(f"{out} holds a flight without its metrics (still flying, or failed): wait for it or "
+                         "remove the folder, then run again")
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, str(_BUDGET), "--scenario", scenario, "--set", f"seed={seed}", *args, "--out", str(out)]
     log.info("flying %s", " ".join(cmd[1:]))
