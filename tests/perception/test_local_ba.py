@@ -120,3 +120,64 @@ def test_a_mistrack_is_dropped_from_the_window_and_does_not_pull():
     assert all(bad_id in window.frames[j].landmark_ids.tolist() for j in seen_by)  # its other sightings stay
     after = np.linalg.norm(np.stack([p.t for p in res.poses]) - c_true, axis=1)
     assert after[2:].mean() < 0.01
+
+
+def _scaled_scene(rng: np.random.Generator, map_scale: float = 1.04, raw_flow_scale: float = 1.03,
+                  **config):
+    """The whole window and its landmarks ``map_scale`` too large about the first keyframe (a piece of map off in
+    scale from its start: its reprojections are then exact, the scale a gauge they cannot see), and the flow's raw
+    readings ``raw_flow_scale`` times the true displacement plus 1 cm of noise."""
+    R = R_world_cam_from_yaw_pitch(np.pi / 2, 0.0)
+    c_true = np.array([[0.6 * j, 0.0, 0.0] for j in range(8)])
+    X_true = np.column_stack([rng.uniform(-5, 10, 400), 10.0 + rng.uniform(-0.5, 0.5, 400), rng.uniform(-3, 3, 400)])
+    window = KeyframeWindow(LocalBAConfig(enabled=True, **config))
+    for j, c in enumerate(c_true):
+        uv, z = K.project(Pose(R, c).inverse().apply(X_true))
+        seen = np.flatnonzero((z > 0) & (uv[:, 0] > 0) & (uv[:, 0] < 640) & (uv[:, 1] > 0) & (uv[:, 1] < 480))
+        flow = raw_flow_scale * c[:2] + 0.01 * rng.standard_normal(2)
+        window.add(float(j), Pose(R, c * map_scale), seen, uv[seen] + 0.3 * rng.standard_normal((seen.size, 2)),
+                   flow)
+    return window, c_true, X_true, X_true * map_scale
+
+
+def test_the_flow_sets_the_scale_of_a_window_held_by_one_keyframe():
+    """With one keyframe held the reprojections fix the window's shape but not its size; the flow's displacements
+    between keyframes (its raw readings over the scale it has learnt) then give the size: a piece of map 4 % large
+    comes back within 1 %, its landmarks with it. Without the flow terms it stays where it was."""
+    window, c_true, X_true, X_est = _scaled_scene(np.random.default_rng(6), fixed_keyframes=1, flow_std_m=0.01)
+    res = adjust_window(window, X_est, np.zeros(len(X_est), bool), K, flow_scale=1.03)
+    assert res is not None
+    length = np.linalg.norm(res.poses[-1].t - res.poses[0].t) / np.linalg.norm(c_true[-1] - c_true[0])
+    lm_scale = np.median(np.linalg.norm(res.xyz, axis=1) / np.linalg.norm(X_true[res.landmark_ids], axis=1))
+    print(f"window length over the truth's {length:.4f}, landmarks {lm_scale:.4f}")
+    assert abs(length - 1) < 0.01 and abs(lm_scale - 1) < 0.01
+    window, c_true, X_true, X_est = _scaled_scene(np.random.default_rng(6), fixed_keyframes=1)  # flow_std_m = 0
+    res = adjust_window(window, X_est, np.zeros(len(X_est), bool), K, flow_scale=1.03)
+    length = np.linalg.norm(res.poses[-1].t - res.poses[0].t) / np.linalg.norm(c_true[-1] - c_true[0])
+    assert abs(length - 1.04) < 0.005
+
+
+def test_the_flow_terms_derivatives_agree_with_finite_differences(monkeypatch):
+    from scipy.optimize import least_squares
+    from scipy.optimize._numdiff import approx_derivative
+
+    import swarmscan.perception.local_ba as local_ba
+
+    checked = []
+
+    def checking(fun, x0, **kw):
+        if not checked:
+            J = kw["jac"](x0).toarray()
+            checked.append(float(np.max(np.abs(J - approx_derivative(fun, x0, method="3-point")))
+                                 / np.max(np.abs(J))))
+        return least_squares(fun, x0, **kw)
+
+    monkeypatch.setattr(local_ba, "least_squares", checking)
+    window, *_, X_est = _scaled_scene(np.random.default_rng(7), fixed_keyframes=1, flow_std_m=0.02)
+    assert adjust_window(window, X_est, np.zeros(len(X_est), bool), K, flow_scale=1.03) is not None
+    assert checked and checked[0] < 1e-5
+
+
+def test_a_negative_flow_error_is_a_config_error():
+    with pytest.raises(ConfigError, match="flow_std_m"):
+        LocalBAConfig(flow_std_m=-0.01)

@@ -164,7 +164,7 @@ class LocalizerConfig:
     roof's middle, where no wall or roof edge fixes the heading, each snake row's heading is tied to the previous
     row's instead of drifting with the gyro's unknown rate. Off by default: it holds the heading on a replayed
     roof stretch (0.5: the paper flight's d1, MAE over 300 s 1.02 -> 0.73 m), but closed-loop flights of three
-    seeds were not better (README)."""
+    seeds were not better (docs/localization.md)."""
     anchor_yaw_max_tilt_deg: float = 20.0
     """The anchor's yaw is used only while the optical axis is within this of straight down, degrees (looking
     down at a plane, the yaw is the image's in-plane rotation, which PnP gets well; facing a facade, it trades
@@ -765,9 +765,10 @@ class DroneLocalizer:
         keyframe's correction, as for an anchor."""
         tracks = self.vo.tracks
         sel = np.flatnonzero(tracks.landmark >= 0)
-        self.ba_window.add(t_s, T_kf, tracks.landmark[sel], tracks.px[sel].astype(float))
+        self.ba_window.add(t_s, T_kf, tracks.landmark[sel], tracks.px[sel].astype(float),
+                           self._flow_disp_world)
         res = adjust_window(self.ba_window, self.landmarks.xyz[:self.landmarks.n], self._anchored_mask(),
-                            self.intrinsics)
+                            self.intrinsics, self.flow_filter.flow_scale)
         if res is None:
             return T_kf
         lm = self.landmarks
