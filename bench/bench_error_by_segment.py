@@ -7,7 +7,11 @@ Each pose is placed by the *true* camera position against the mission's rough bu
 in front of the front facade (y below the box), of the back facade (y above it), over the roof (z above it),
 else elsewhere (the sides, the climbs round the box's edges, take-off and landing). For each, the mean error per
 axis and in norm, and its contribution to the MAE over every pose of every drone of every run. Reads the TUM
-trajectories only (``<drone>.est.tum`` against ``.gt.tum``).
+trajectories (``<drone>.est.tum`` against ``.gt.tum``).
+
+``--since-sighting`` (flights with surveyed targets) also splits the poses by the time since the drone's last
+target sighting (``trajectories/corrections.json``): how far the estimate is from the truth right after an
+absolute fix, and how much of the MAE comes from the stretches far from one.
 """
 
 from __future__ import annotations
@@ -18,17 +22,26 @@ from pathlib import Path
 
 import numpy as np
 
+SINCE_S = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, np.inf)
+"""Bins of the time since the last target sighting, seconds."""
+
 
 def main() -> None:
     from swarmscan.evaluation.trajectory import associate, read_tum
+    from swarmscan.perception.corrections import load_corrections
     from swarmscan.run_folder import RunFolder
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, nargs="+", required=True, help="simulated run folders")
+    ap.add_argument("--since-sighting", action="store_true",
+                    help="also split the error by the time since the drone's last target sighting")
     args = ap.parse_args()
     sums: dict[str, list] = {k: [0, np.zeros(4)] for k in ("front", "back", "roof", "elsewhere")}
+    since_label = [f"{a:.0f}-{b:.0f} s" for a, b in zip(SINCE_S[:-1], SINCE_S[1:], strict=True)] + ["none yet"]
+    since_n, since_sum = np.zeros(len(since_label), int), np.zeros(len(since_label))
     for root in args.run:
         run = RunFolder(root)
+        sightings = load_corrections(run.corrections) if args.since_sighting else {}
         box = json.loads(run.mission.read_text(encoding="utf-8"))["building"]
         lo, hi = np.asarray(box["min"], float), np.asarray(box["max"], float)
         for est_path in sorted(run.trajectories.glob("*.est.tum")):
@@ -44,6 +57,14 @@ def main() -> None:
             for k, m in where.items():
                 sums[k][0] += int(m.sum())
                 sums[k][1] += np.concatenate([np.abs(e[m]).sum(axis=0), [np.linalg.norm(e[m], axis=1).sum()]])
+            if args.since_sighting:
+                fixes = sightings[drone].target_sightings if drone in sightings else []
+                t_fix = np.array([-np.inf] + sorted(f.t_s for f in fixes))  # -inf: before the first one
+                t = gt.t_s[ig]
+                since = t - t_fix[np.searchsorted(t_fix, t, side="right") - 1]
+                b = np.where(np.isfinite(since), np.digitize(since, SINCE_S[1:-1]), len(since_label) - 1)
+                np.add.at(since_n, b, 1)
+                np.add.at(since_sum, b, np.linalg.norm(e, axis=1))
     total = sum(n for n, _ in sums.values())
     print(f"{len(args.run)} run(s), {total} poses: segment, share of time, mean |error| x / y / z / norm (m), "
           "contribution to the MAE (m)")
@@ -52,6 +73,11 @@ def main() -> None:
             print(f"  {k:10s} {n / total:5.0%}   {s[0] / n:.3f} / {s[1] / n:.3f} / {s[2] / n:.3f} / {s[3] / n:.3f}"
                   f"   {s[3] / total:.3f}")
     print(f"  MAE {sum(s[3] for _, s in sums.values()) / total:.3f} m")
+    if args.since_sighting:
+        print("time since the last target sighting: share of time, mean |error| (m), share of the MAE")
+        for label, n, s in zip(since_label, since_n, since_sum, strict=True):
+            if n:
+                print(f"  {label:12s} {n / total:5.1%}   {s / n:.3f}   {s / since_sum.sum():5.1%}")
 
 
 if __name__ == "__main__":
