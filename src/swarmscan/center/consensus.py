@@ -57,7 +57,7 @@ class ConsensusConfig:
     enabled: bool = True
     """Compare the drones' maps where they meet and shift their frames towards each other. Flown on six seeds of
     the paper scenario (`bench/bench_error_budget.py --scenario paper --set seed=N --consensus on|off`): mean MAE
-    0.707 -> 0.568 m, four seeds better, two worse (README)."""
+    0.707 -> 0.568 m, four seeds better, two worse (docs/localization.md)."""
     placement_std_m: float = 0.3
     """Prior spread of each frame's horizontal error (the hand placement), metres."""
     height_std_m: float = 0.15
@@ -87,7 +87,7 @@ class ConsensusConfig:
     so the filter's gate lets nearly anything through: on the `small` demo flight the only one taken, d0 on d1's
     roof map with 21 landmarks, was 1.4 m from the truth's offset and made both drones worse (MAE 0.38 / 0.77 m).
     Flown: six `small` seeds, mean MAE 0.494 -> 0.384 m (three better, three worse); `paper` seeds 42, 7, 3
-    0.722 -> 0.516 m; `paper-targets` seeds 42 and 7 0.385 / 0.264 -> 0.405 / 0.274 m (README)."""
+    0.722 -> 0.516 m; `paper-targets` seeds 42 and 7 0.385 / 0.264 -> 0.405 / 0.274 m (docs/localization.md)."""
     confirm_window_s: float = 120.0
     """How long a map observation waits for another to agree with it, seconds (two drones' maps meet only where
     their sub-areas touch: on `small` the observations of a pair came 24-58 s apart)."""
@@ -112,7 +112,7 @@ class ConsensusConfig:
     without bound, over the roof by up to 1.3 m; the barometer's only by its slow drift), every ``height_every_s``.
     Off: flown on the paper scenario's seeds 42, 3, 11 (with ``height_drift_m_per_sqrt_s`` = 0.04) it bounded the
     one drifting drone (seed 11's d0: mean |z error| 0.70 -> 0.19 m) but the barometer's own drift cost the others
-    up to 0.09 m of it; mean MAE 0.628 -> 0.563 m, all of it seed 11's (README)."""
+    up to 0.09 m of it; mean MAE 0.628 -> 0.563 m, all of it seed 11's (docs/localization.md)."""
     height_every_s: float = 10.0
     """How often each drone's height is compared with its barometer, seconds."""
     baro_drift_std_m: float = 0.15

@@ -31,7 +31,7 @@ come out several per cent off (4-9 % on the paper flight's top row). The windows
 one after another, by about twice their expected spread each; a two-sided CUSUM test on their normalised
 innovations notices the run and gives the map's scale its uncertainty back (``detect_scale_changes``). Off by
 default: replayed on recorded stretches it helped the top rows, but in closed-loop flights of three seeds of the
-paper scenario it did not (mean MAE 0.85 m without it, 0.96 m with it; see the README).
+paper scenario it did not (mean MAE 0.85 m without it, 0.96 m with it; see docs/localization.md).
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
 """A drone's trajectory smoothed after the flight on every target sighting, the later ones included.
 
-Why: in flight a surveyed-target sighting can only correct the estimate from then on; what the drone flew before
-it keeps the error the sighting reveals. On the paper-targets flights that error is mostly one scale error of the
-drone's map (0.3-2 % per drone, the same sign for a whole flight) and a slow heading error (README, "Where the
-drift between sightings comes from"): between the bottom row's targets and the roof's, a whole facade climbed with
-its rows 1 % long. Once both sightings are in, the mismatch between them measures that scale and heading, and the
-whole stretch between them can be corrected — what a surveyor's post-processing does with a flight's ground
-control (PPK rather than RTK).
+Why: in flight a surveyed-target sighting can only correct the estimate from then on; what the drone flew before it
+keeps the error the sighting reveals. On the paper-targets flights that error is mostly one scale error of the drone's
+map (0.3-2 % per drone, the same sign for a whole flight) and a slow heading error (docs/localization.md, "Where the
+drift between sightings comes from"): between the bottom row's targets and the roof's, a whole facade climbed with its
+rows 1 % long. Once both sightings are in, the mismatch between them measures that scale and heading, and the whole
+stretch between them can be corrected — what a surveyor's post-processing does with a flight's ground control (PPK
+rather than RTK).
 
 The model: the true camera centre is ``p_k = e_k + c_k``, the estimate plus its error. Between two frames the
 error grows by what the map's scale error ``s`` and heading error ``theta`` make of the motion in the map, plus
@@ -66,8 +66,8 @@ class SmootherConfig:
     ``rescale``, ``heading``, ``anchor``, ``window``) taken as jumps, not motion, like the center's frame shifts.
     None by default: on paper-targets (seeds 3 and 42 re-flown to record them, the same flights to the digit) all
     four took the model-smoothed means 0.080 -> 0.077 and 0.078 -> 0.074 m, but the smoothing on the sightings
-    alone went 0.208 -> 0.247 m on seed 3 (0.235 -> 0.220 on seed 42): not better on both (README, "After the
-    flight")."""
+    alone went 0.208 -> 0.247 m on seed 3 (0.235 -> 0.220 on seed 42): not better on both
+    (docs/localization.md, "After the flight")."""
     outlier_chi2: float = 100.0
     """A sighting is tested against what the flight and all the other sightings say (its deleted residual, whose
     squared norm in standard deviations is chi-square with 3 degrees of freedom): the worst beyond this is dropped

@@ -1,12 +1,12 @@
 """The SfM model put on the surveyed targets (ground control points) instead of only on the flight's poses.
 
-Why: aligned to the drones' pose priors, the model sits where the flight's estimates put it — on paper-targets
-their error is ~0.2-0.4 m and structured (a scale and heading error per drone between sightings), and the
-similarity to them inherits what does not average out. The model itself is far better than that (its cameras
-1.5 cm from the truth after one similarity, README). Where the run folder has a survey (``targets.json``), the
-markers' corners are found in the registered images, triangulated with the model's own cameras, and a
-similarity from those points to their surveyed positions puts the whole model in the world frame to about the
-survey's accuracy — what photogrammetry does with ground control points.
+Why: aligned to the drones' pose priors, the model sits where the flight's estimates put it — on paper-targets their
+error is ~0.2-0.4 m and structured (a scale and heading error per drone between sightings), and the similarity to them
+inherits what does not average out. The model itself is far better than that (its cameras 1.5 cm from the truth after
+one similarity, docs/reconstruction.md). Where the run folder has a survey (``targets.json``), the markers' corners are
+found in the registered images, triangulated with the model's own cameras, and a similarity from those points to their
+surveyed positions puts the whole model in the world frame to about the survey's accuracy — what photogrammetry does
+with ground control points.
 
 The similarity is applied only when enough markers not on one line are triangulated and their corners fit
 within ``max_residual_m``; otherwise the model stays as the priors put it, and the summary says why.
