@@ -9,7 +9,7 @@ they are (the gauge: their position, orientation and the distance between them f
 ties each new keyframe to points seen over metres of baseline rather than to the last pair's triangulation — what
 every keyframe-based visual SLAM does after each new keyframe (a local bundle adjustment). It cannot remove a
 scale error the whole map shares (the oldest keyframes keep it); on the paper scenario that is what remains
-(docs/localization.md, "Where the drift between sightings comes from").
+(README, "Where the drift between sightings comes from").
 
 The solver is SciPy's sparse trust-region least squares on the reprojection errors in pixels (plain squares, the
 observations still off after a first solve dropped, by default). The window keeps the keyframes' poses as they
@@ -71,12 +71,6 @@ class LocalBAConfig:
     "local_ba.enabled=true local_ba.optimize_rotation=true"``): MAE 0.501 m, drift 0.86 m, against 0.349 and 0.41 m
     with the centres only (0.373 and 0.37 m without the adjustment); with ``loss=huber`` too 0.372 and 0.31 m at
     2.5 times the time. (A first version, Huber and no refusal on the median error, drifted 2.8 m.)"""
-    flow_std_m: float = 0.0
-    """Tie consecutive keyframes' horizontal displacement to the optical flow's over the same interval (the raw
-    flow over its learnt scale) with this error per axis, metres; 0: no such terms. The reprojections keep the
-    window's shape; the flow, known to a few tenths of a per cent once the climbs have taught its scale, its
-    length — with one fixed keyframe (``fixed_keyframes`` = 1) the window's scale is then the flow's instead of
-    the oldest keyframes' distance."""
     move_filter: bool = True
     """Move the filter's position with the newest keyframe's correction (as an anchor does), so the pose follows
     the refined map at once rather than over the next frames' PnP."""
@@ -92,8 +86,6 @@ class LocalBAConfig:
         for name in ("robust_px", "max_pose_change_m", "outlier_px"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"local_ba.{name} must be > 0, got {getattr(self, name)}")
-        if self.flow_std_m < 0:
-            raise ConfigError(f"local_ba.flow_std_m must be >= 0, got {self.flow_std_m}")
         if self.max_evaluations < 2:
             raise ConfigError(f"local_ba.max_evaluations must be >= 2, got {self.max_evaluations}")
 
@@ -110,9 +102,6 @@ class KeyframeObservations:
     """(M,) ids in the drone's :class:`~swarmscan.perception.landmarks.LandmarkStore`."""
     px: np.ndarray
     """(M, 2) where it saw them, pixels (undistorted image)."""
-    flow_xy_m: np.ndarray | None = None
-    """(2,) the raw optical flow's horizontal displacement integrated up to it (world axes, before the flow's
-    scale is taken out), metres; differences between keyframes are what counts. None: unknown."""
 
 
 @dataclass
@@ -147,12 +136,10 @@ class KeyframeWindow:
     def __len__(self) -> int:
         return len(self.frames)
 
-    def add(self, t_s: float, T_world_cam: Pose, landmark_ids: np.ndarray, px: np.ndarray,
-            flow_xy_m: np.ndarray | None = None) -> None:
+    def add(self, t_s: float, T_world_cam: Pose, landmark_ids: np.ndarray, px: np.ndarray) -> None:
         """Append the newest keyframe (the oldest leaves the window when it is full)."""
-        flow = None if flow_xy_m is None else np.asarray(flow_xy_m, float).reshape(2).copy()
         self.frames.append(KeyframeObservations(t_s, T_world_cam, np.asarray(landmark_ids, np.int64).copy(),
-                                                np.asarray(px, float).reshape(-1, 2).copy(), flow))
+                                                np.asarray(px, float).reshape(-1, 2).copy()))
 
     def add_to_newest(self, landmark_ids: np.ndarray, px: np.ndarray) -> None:
         """More observations by the newest keyframe (landmarks triangulated from it and the next one)."""
@@ -181,13 +168,11 @@ def _poses_from(params: np.ndarray, R0: np.ndarray, c0: np.ndarray) -> tuple[np.
 
 
 def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: np.ndarray,
-                  intrinsics: CameraIntrinsics, flow_scale: float = 1.0) -> AdjustmentResult | None:
+                  intrinsics: CameraIntrinsics) -> AdjustmentResult | None:
     """Bundle-adjust the window: the keyframes after the fixed ones and the landmarks seen at least twice in it
     (unless ``constant``), against the reprojection errors of every observation; landmarks ``constant`` (a mask
     over ``landmarks_xyz``: the older map, re-found for an anchor) constrain the poses and are not moved.
-    ``flow_scale``: the flow's current scale (raw over true), which turns the keyframes' raw flow readings into
-    metres at the solve — scaled when they were stored, a later change of the learnt scale would act on the whole
-    integrated displacement, not on its differences. Returns None if there is nothing to adjust."""
+    Returns None if there is nothing to adjust."""
     c = window.config
     frames = list(window.frames)
     if len(frames) < c.min_keyframes:
@@ -228,25 +213,12 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
         X[is_free] = x[n_pose:].reshape(-1, 3)[lm_col[is_free]]
         return np.einsum("nji,nj->ni", R, X - cc[kf_idx]), R  # R^T (X - c)
 
-    # flow terms: consecutive keyframes (j-1, j), both with a flow reading, one of them free
-    pairs = [j for j in range(1, len(frames)) if c.flow_std_m > 0 and j >= n_fixed
-             and frames[j].flow_xy_m is not None and frames[j - 1].flow_xy_m is not None]
-    flow_d = np.array([frames[j].flow_xy_m - frames[j - 1].flow_xy_m for j in pairs]).reshape(-1, 2) / flow_scale
-
-    def centres(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([c0[:n_fixed], _poses_from(x[:n_pose], R0[n_fixed:], c0[n_fixed:])[1]])
-
     def residuals(x: np.ndarray) -> np.ndarray:
         p_cam, _ = camera_points(x)
         z = np.maximum(p_cam[:, 2], 0.05)
         u = K.fx * p_cam[:, 0] / z + K.cx
         v = K.fy * p_cam[:, 1] / z + K.cy
-        r = np.column_stack([u - px[:, 0], v - px[:, 1]]).ravel()
-        if not pairs:
-            return r
-        cc = centres(x)
-        r_flow = ((cc[pairs, :2] - cc[[j - 1 for j in pairs], :2]) - flow_d) / c.flow_std_m
-        return np.concatenate([r, r_flow.ravel()])
+        return np.column_stack([u - px[:, 0], v - px[:, 1]]).ravel()
 
     n_obs = len(lm)
     # each observation's two residuals depend on its keyframe's pose (if free) and its landmark (if free)
@@ -255,22 +227,12 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     c_pose = (np.repeat(per_kf * (kf_idx[moving] - n_fixed), 2)[:, None] + np.arange(per_kf)).ravel()
     r_lm = np.repeat(obs_rows.reshape(-1, 2)[is_free].ravel(), 3)
     c_lm = (n_pose + np.repeat(3 * lm_col[is_free], 2)[:, None] + np.arange(3)).ravel()
-    # a flow term's two rows depend on the centres of its two keyframes (those that are free), +-1/std
-    f_rows, f_cols, f_vals = [], [], []
-    for k, j in enumerate(pairs):
-        for jj, sign in ((j, 1.0), (j - 1, -1.0)):
-            if jj >= n_fixed:
-                for a in range(2):
-                    f_rows.append(2 * n_obs + 2 * k + a)
-                    f_cols.append(per_kf * (jj - n_fixed) + a)
-                    f_vals.append(sign / c.flow_std_m)
-    f_rows, f_cols, f_vals = np.array(f_rows, int), np.array(f_cols, int), np.array(f_vals, float)
-    rows = np.concatenate([r_pose, r_lm, f_rows])
-    cols = np.concatenate([c_pose, c_lm, f_cols])
-    shape = (2 * n_obs + 2 * len(pairs), n_pose + 3 * free_ids.size)
+    rows = np.concatenate([r_pose, r_lm])
+    cols = np.concatenate([c_pose, c_lm])
+    shape = (2 * n_obs, n_pose + 3 * free_ids.size)
     x0 = np.concatenate([np.zeros(n_pose), landmarks_xyz[free_ids].ravel()])
     r0 = residuals(x0)
-    weight = np.ones(2 * n_obs + 2 * len(pairs))  # 0: an observation dropped after the first solve
+    weight = np.ones(2 * n_obs)  # 0: an observation dropped after the first solve
 
     def weighted(x: np.ndarray) -> np.ndarray:
         return weight * residuals(x)
@@ -286,8 +248,8 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
         A[:, 0, 2] = -K.fx * p_cam[:, 0] / z ** 2
         A[:, 1, 1] = K.fy / z
         A[:, 1, 2] = -K.fy * p_cam[:, 1] / z ** 2
-        J = np.einsum("nki,nmi->nkm", A, R) * weight[:2 * n_obs].reshape(-1, 2)[:, :, None]  # d(u, v)/dX = A R^T
-        values = np.concatenate([-J[moving].ravel(), J[is_free].ravel(), f_vals])
+        J = np.einsum("nki,nmi->nkm", A, R) * weight.reshape(-1, 2)[:, :, None]  # d(u, v)/dX = A R^T
+        values = np.concatenate([-J[moving].ravel(), J[is_free].ravel()])
         return coo_matrix((values, (rows, cols)), shape=shape).tocsr()
 
     if c.optimize_rotation:  # finite differences over the same pattern (the rotations' derivatives are not written)
@@ -298,7 +260,7 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     try:
         sol = least_squares(weighted, x0, **jac, loss=c.loss, f_scale=c.robust_px, method="trf", x_scale="jac",
                             max_nfev=c.max_evaluations, tr_solver="lsmr")
-        err0 = np.linalg.norm(sol.fun[:2 * n_obs].reshape(-1, 2), axis=1)
+        err0 = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1)
         # plain squares share a mistrack's error among all of its landmark's sightings: drop only the worst one
         # of each landmark (dropping every sighting beyond the limit lost the landmark and kept its bad position)
         order = np.argsort(-err0, kind="stable")
@@ -316,7 +278,7 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
     sol.fun = residuals(sol.x)  # every observation's error, the dropped ones too
     R_free, c_free = _poses_from(sol.x[:n_pose], R0[n_fixed:], c0[n_fixed:])
     moved_m = np.linalg.norm(c_free - c0[n_fixed:], axis=1)
-    err = np.linalg.norm(sol.fun[:2 * n_obs].reshape(-1, 2), axis=1)
+    err = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1)
     if not np.all(np.isfinite(sol.x)) or float(moved_m.max()) > c.max_pose_change_m \
             or float(np.median(err)) > c.outlier_px:
         logger.debug("window adjustment refused: a keyframe moved %.2f m, median error %.1f px",
@@ -325,11 +287,10 @@ def adjust_window(window: KeyframeWindow, landmarks_xyz: np.ndarray, constant: n
         return None
     poses = [f.T_world_cam for f in frames[:n_fixed]] + [Pose(R_free[j], c_free[j]) for j in range(n_free_kf)]
     # a landmark left with fewer than two sightings in the solve is not told by it: its position stays
-    used = weight[:2 * n_obs:2] > 0
+    used = weight[::2] > 0
     told = np.bincount(lm_col[is_free & used], minlength=free_ids.size) >= 2
     result = AdjustmentResult(poses, free_ids[told], sol.x[n_pose:].reshape(-1, 3)[told],
-                              float(np.sqrt(np.mean(r0[:2 * n_obs] ** 2))),
-                              float(np.sqrt(np.mean(sol.fun[:2 * n_obs] ** 2))), n_obs)
+                              float(np.sqrt(np.mean(r0 ** 2))), float(np.sqrt(np.mean(sol.fun ** 2))), n_obs)
     # the window takes the adjusted poses and forgets the observations that still do not fit (mistracks)
     bad = err > c.outlier_px
     for j, f in enumerate(frames):

@@ -765,10 +765,9 @@ class DroneLocalizer:
         keyframe's correction, as for an anchor."""
         tracks = self.vo.tracks
         sel = np.flatnonzero(tracks.landmark >= 0)
-        self.ba_window.add(t_s, T_kf, tracks.landmark[sel], tracks.px[sel].astype(float),
-                           self._flow_disp_world)
+        self.ba_window.add(t_s, T_kf, tracks.landmark[sel], tracks.px[sel].astype(float))
         res = adjust_window(self.ba_window, self.landmarks.xyz[:self.landmarks.n], self._anchored_mask(),
-                            self.intrinsics, self.flow_filter.flow_scale)
+                            self.intrinsics)
         if res is None:
             return T_kf
         lm = self.landmarks
