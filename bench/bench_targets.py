@@ -8,7 +8,8 @@ guess of the pose 0.3 m off and tilted by ``--tilt-error-deg`` (the drone's esti
 search, and its roll and pitch weigh in, ``--tilt-prior-deg``). Each view is solved with the
 pair (the default, ``min_markers=2``) and, for comparison, on one marker alone (the pair's left one hidden from
 the survey). Prints per kind and mode the share of views that gave a pose and the camera centre's |error| per
-axis (median, 90th percentile, max) against the true pose, with the survey's 1 cm noise.
+axis (median, 90th percentile, max) against the true pose, with the survey's 1 cm noise, and its mean signed
+error per axis (a bias the fixes would hand to every drone that sees the pair).
 """
 
 from __future__ import annotations
@@ -68,15 +69,16 @@ def main(argv: list[str] | None = None) -> int:
             for mode, loc in (("pair", pair), ("one marker", single)):
                 fix = loc.locate(gray, guess)
                 if fix is not None:
-                    errs[mode].append(np.abs(fix.T_world_cam.t - T.t))
+                    errs[mode].append(fix.T_world_cam.t - T.t)
         for mode, e in errs.items():
-            e = np.array(e).reshape(-1, 3) * 100
+            signed = np.array(e).reshape(-1, 3) * 100
+            e = np.abs(signed)
             if not len(e):
                 print(f"  {kind:5s} {mode:10s}: no pose in {args.views} views")
                 continue
             f = lambda a: " / ".join(f"{v:.1f}" for v in a)  # noqa: E731
             print(f"  {kind:5s} {mode:10s}: {len(e):3d}/{args.views} views, median {f(np.median(e, 0))}, "
-                  f"p90 {f(np.percentile(e, 90, 0))}, max {f(e.max(0))}")
+                  f"p90 {f(np.percentile(e, 90, 0))}, max {f(e.max(0))}, mean signed {f(signed.mean(0))}")
     renderer.close()
     return 0
 
