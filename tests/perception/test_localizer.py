@@ -418,39 +418,3 @@ def test_a_run_of_refused_pnp_positions_is_counted_and_timed_for_the_metrics():
     loc._fuse_pnp(loc.R_world_cam, p0 + np.array([2.0, 0.0, 0.0]), 0.03)
     h = loc.health()
     assert h["pnp_refused"] == 5 and h["longest_pnp_refusal_s"] == pytest.approx(0.6)
-
-
-@pytest.mark.parametrize("on", [False, True])
-def test_the_flow_windows_go_on_while_the_filter_refuses_the_map(on):
-    """The flow reports 3 % fast; the drone flies a 20 m row while its filter refuses every PnP pose (the map sits
-    2 m from it, its motion right). With ``flow_windows_on_refused_pnp`` the windows compare the flow with the
-    map's motion all the same and the flow's scale is learnt; without, nothing is learnt for as long."""
-    import dataclasses
-
-    from swarmscan.drones.messages import Telemetry
-    from swarmscan.perception.localizer import LocalizerConfig
-
-    loc = _bare_localizer(dataclasses.replace(LocalizerConfig(), flow_windows_on_refused_pnp=on))
-    yaw0 = float(loc._yaw0)
-    rng = np.random.default_rng(4)
-    t, p = 0.0, loc.kf.position.copy()
-    offset = np.array([0.0, 2.0, 0.0])  # the map's frame against the filter's: every PnP pose is gated out
-    v_world = np.array([1.0, 0.0, 0.0])
-    c, s = np.cos(yaw0), np.sin(yaw0)
-    v_flu = np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1], 0.0])
-    for _ in range(100):  # 20 s at 5 frames/s, telemetry at 20 Hz
-        batch = []
-        for _ in range(4):
-            t += 0.05
-            p = p + v_world * 0.05
-            batch.append(Telemetry("d0", t, np.array([0.0, 0.0, yaw0]), float(p[2]),
-                                   1.03 * v_flu + 0.05 * rng.standard_normal(3) * [1, 1, 0], 1.0))
-        loc._apply_telemetry(batch)
-        loc._fuse_pnp(loc.R_world_cam, p + offset + 0.01 * rng.standard_normal(3), 0.02)
-    assert loc.n_pnp_refused == 100
-    if on:
-        assert loc.flow_filter.n_flow_windows >= 5
-        print(f"{loc.flow_filter.n_flow_windows} windows, flow scale {loc.flow_filter.flow_scale:.4f}")
-        assert abs(loc.flow_filter.flow_scale - 1.03) < 0.015
-    else:
-        assert loc.flow_filter.n_flow_windows == 0 and loc.flow_filter.flow_scale == 1.0

@@ -180,13 +180,6 @@ class LocalizerConfig:
     """Time constant with which the barometer's slowly drifting offset is re-estimated against the map, s."""
     flow_scale: FlowScaleConfig = field(default_factory=FlowScaleConfig)
     """The optical flow's scale and the local map scale, learnt together from flow windows and climbs."""
-    flow_windows_on_refused_pnp: bool = False
-    """Compare the flow with the map (the flow windows) on every PnP pose, also those the position filter
-    refused. A refusal says the filter and the map disagree, not that the map's motion is wrong, and the windows
-    compare motions over seconds, blind to that offset; without them a filter that refuses PnP for minutes
-    (flying on the flow) stops learning the flow's scale while the climbs go on correcting the map, and each climb
-    then moves the flow's scale through the correlation the first windows left (one replay: 1.03 -> 1.078 over
-    140 s without a window, the truth 0.986; its roof flown 8 % short)."""
     local_ba: LocalBAConfig = field(default_factory=LocalBAConfig)
     """The bundle adjustment of the last keyframes and their landmarks after each keyframe."""
     start_position_std_m: float = 0.3
@@ -679,8 +672,6 @@ class DroneLocalizer:
         self.longest_pnp_refusal_s = max(self.longest_pnp_refusal_s, t_s - self._pnp_refused_since_s)
         logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", t_s,
                      np.round(c_world - self.kf.position, 3), np.round(np.sqrt(np.diag(self.kf.position_cov)), 3))
-        if self.config.flow_windows_on_refused_pnp:
-            return self._learn_flow_scale_and_height(c_world)
         return c_world
 
     def _fuse_anchor(self, c_world: np.ndarray) -> np.ndarray | None:
