@@ -11,7 +11,9 @@ trajectories (``<drone>.est.tum`` against ``.gt.tum``).
 
 ``--since-sighting`` (flights with surveyed targets) also splits the poses by the time since the drone's last
 target sighting (``trajectories/corrections.json``): how far the estimate is from the truth right after an
-absolute fix, and how much of the MAE comes from the stretches far from one.
+absolute fix, and how much of the MAE comes from the stretches far from one. ``--by-height`` gives the mean
+signed height error in front of each facade by the true height, 4 m at a time, and on how many drones it is
+positive (a map too tall or too short shows as an error growing with the height, of one sign on most drones).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import numpy as np
 
 SINCE_S = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, np.inf)
 """Bins of the time since the last target sighting, seconds."""
+HEIGHT_BIN_M = 4.0
+"""Bins of the true height for ``--by-height``, metres."""
 
 
 def main() -> None:
@@ -35,7 +39,10 @@ def main() -> None:
     ap.add_argument("--run", type=Path, nargs="+", required=True, help="simulated run folders")
     ap.add_argument("--since-sighting", action="store_true",
                     help="also split the error by the time since the drone's last target sighting")
+    ap.add_argument("--by-height", action="store_true",
+                    help="also the mean signed height error in front of each facade by the true height")
     args = ap.parse_args()
+    by_height: dict[tuple[str, int], list[float]] = {}  # (facade, bin) -> each drone's mean signed z error
     sums: dict[str, list] = {k: [0, np.zeros(4)] for k in ("front", "back", "roof", "elsewhere")}
     since_label = [f"{a:.0f}-{b:.0f} s" for a, b in zip(SINCE_S[:-1], SINCE_S[1:], strict=True)] + ["none yet"]
     since_n, since_sum = np.zeros(len(since_label), int), np.zeros(len(since_label))
@@ -57,6 +64,11 @@ def main() -> None:
             for k, m in where.items():
                 sums[k][0] += int(m.sum())
                 sums[k][1] += np.concatenate([np.abs(e[m]).sum(axis=0), [np.linalg.norm(e[m], axis=1).sum()]])
+            if args.by_height:
+                for k in ("front", "back"):
+                    bins = np.floor(g[where[k], 2] / HEIGHT_BIN_M).astype(int)
+                    for b in np.unique(bins):
+                        by_height.setdefault((k, int(b)), []).append(float(e[where[k], 2][bins == b].mean()))
             if args.since_sighting:
                 fixes = sightings[drone].target_sightings if drone in sightings else []
                 t_fix = np.array([-np.inf] + sorted(f.t_s for f in fixes))  # -inf: before the first one
@@ -78,6 +90,13 @@ def main() -> None:
         for label, n, s in zip(since_label, since_n, since_sum, strict=True):
             if n:
                 print(f"  {label:12s} {n / total:5.1%}   {s / n:.3f}   {s / since_sum.sum():5.1%}")
+    if args.by_height:
+        print(f"mean signed height error (m) by true height, {HEIGHT_BIN_M:.0f} m bins: mean over the drones "
+              "(drones above zero / drones)")
+        for k in ("front", "back"):
+            cells = [f"{b * HEIGHT_BIN_M:.0f} m {np.mean(v):+.3f} ({sum(x > 0 for x in v)}/{len(v)})"
+                     for (kk, b), v in sorted(by_height.items()) if kk == k]
+            print(f"  {k:6s} " + ", ".join(cells))
 
 
 if __name__ == "__main__":
