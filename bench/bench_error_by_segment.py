@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,16 @@ HEIGHT_BIN_M = 4.0
 
 
 def main() -> None:
+    from swarmscan.errors import SwarmScanError
+
+    try:
+        _report()
+    except SwarmScanError as exc:  # not a run folder, or one without what an option needs: one line, exit 2
+        print(f"bench_error_by_segment: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _report() -> None:
     from swarmscan.evaluation.trajectory import associate, read_tum
     from swarmscan.perception.corrections import load_corrections
     from swarmscan.run_folder import RunFolder

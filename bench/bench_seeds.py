@@ -8,7 +8,8 @@ change of the estimator moves a drone's MAE by ±0.1 m on some seeds, either way
 nothing; the same seeds flown with and without it, paired, do. Each ``--variant "LABEL: ARGS"`` is flown on
 every seed by ``bench/bench_error_budget.py ARGS --set seed=N`` (``--jobs`` at a time; a run folder that already
 has its metrics is not flown again, so an interrupted comparison resumes; one holding a flight without its
-metrics — still flying elsewhere, or failed — is refused rather than flown into), and the table gives each seed's mean
+metrics — still flying elsewhere, or failed — is refused rather than flown into; a failed flight does not stop
+the others, and is reported at the end with exit code 2), and the table gives each seed's mean
 MAE over the drones, each variant's mean, worst drone and largest error, and its difference from the first
 variant seed by seed: mean ± standard error and on how many seeds it was lower.
 """
@@ -51,21 +52,21 @@ def _variants(texts: list[str]) -> list[tuple[str, list[str]]]:
     return out
 
 
-def _fly(scenario: str, seed: int, args: list[str], out: Path) -> Path:
-    """One flight by bench_error_budget.py into ``out`` (skipped if its metrics are there); returns ``out``."""
+def _fly(scenario: str, seed: int, args: list[str], out: Path) -> str | None:
+    """One flight by bench_error_budget.py into ``out`` (skipped if its metrics are there); None if it has its
+    metrics, else why not (the other flights go on: each is resumable on its own)."""
     if (out / "metrics.json").exists():
-        return out
+        return None
     if out.exists() and any(out.iterdir()):  # a flight still writing there, or one that failed: not ours to mix
-        raise SystemExit(f"{out} holds a flight without its metrics (still flying, or failed): wait for it or "
-                         "remove the folder, then run again")
+        return f"{out} holds a flight without its metrics (still flying, or failed): wait for it or remove it"
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, str(_BUDGET), "--scenario", scenario, "--set", f"seed={seed}", *args, "--out", str(out)]
     log.info("flying %s", " ".join(cmd[1:]))
     with open(out.parent / f"{out.name}.log", "w") as f:
         rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=False).returncode
     if rc != 0 or not (out / "metrics.json").exists():
-        raise SystemExit(f"the flight {out} failed (exit {rc}): see {out.parent / (out.name + '.log')}")
-    return out
+        return f"the flight {out} failed (exit {rc}): see {out.parent / (out.name + '.log')}"
+    return None
 
 
 def _drone_figures(run: Path) -> tuple[list[float], list[float]]:
@@ -94,8 +95,13 @@ def main() -> None:
     out = Path(args.out)
     jobs = [(label, seed, argv) for seed in seeds for label, argv in variants]
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        runs = list(pool.map(lambda j: _fly(args.scenario, j[1], j[2], out / j[0] / f"seed{j[1]}"), jobs))
-    figures = {(label, seed): _drone_figures(run) for (label, seed, _), run in zip(jobs, runs, strict=True)}
+        problems = [p for p in pool.map(lambda j: _fly(args.scenario, j[1], j[2], out / j[0] / f"seed{j[1]}"), jobs)
+                    if p is not None]
+    if problems:
+        for p in problems[:-1]:
+            log.error("%s", p)
+        _fail(f"{len(problems)} flight(s) without metrics, the last: {problems[-1]}; run again to resume")
+    figures = {(label, seed): _drone_figures(out / label / f"seed{seed}") for label, seed, _ in jobs}
 
     print(f"{args.scenario}, mean MAE over the drones per seed (m):")
     print(f"{'variant':12s}" + "".join(f"{s:>8d}" for s in seeds)

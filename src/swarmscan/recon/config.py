@@ -108,7 +108,8 @@ class MappingConfig:
     smoothed_priors: bool = True
     """Take the priors' positions from ``trajectories/<drone>.smoothed.tum`` where a run folder has one (the flight
     smoothed on all its target sightings, ``swarmscan smooth``: on paper-targets its positions' error is about a
-    third lower than the flight's own, docs/reconstruction.md) rather than from the estimates stored with the images."""
+    third lower than the flight's own, docs/localization.md, "After the flight") rather than from the estimates
+    stored with the images."""
     default_prior_std_m: float = 0.5
     """Prior position standard deviation when the store does not give one, metres."""
     min_prior_std_m: float = 0.25
