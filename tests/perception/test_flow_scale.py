@@ -322,3 +322,31 @@ def test_one_window_per_whole_climb_tells_the_scale_better_than_short_windows():
     assert 0.7 < stated[True] / spread[True] < 1.3  # its stated error is about right
     with pytest.raises(ConfigError):
         ScaleConfig(climb_end_m=0.0)
+
+
+@pytest.mark.parametrize("within_s", [0.0, 30.0])
+def test_climbs_long_after_the_last_flow_window_leave_the_flow_scale_alone(within_s):
+    """Two windows on a map 3 % large leave the flow's scale correlated with the map's; a climb soon after moves
+    both (either setting), but climbs minutes after the last window, each finding the map 0.5 % tall again (its
+    corrections not sticking), move the flow's scale only when nothing bounds the link's age (``within_s`` 0)."""
+    flt = FlowMapScaleFilter(FlowScaleConfig(climbs_move_flow_within_s=within_s))
+    for _ in range(2):
+        flt.predict(WINDOW_M, 2.0)
+        assert flt.observe_flow_window(1.0 / 1.03, WINDOW_M)  # a perfect flow over a map 3 % large
+    before = flt.flow_scale
+    assert flt.observe_baro_window(1.0 / 1.03, 0.01, since_flow_window_s=3.0)
+    assert abs(flt.flow_scale - before) > 0.002  # a fresh link: the climb says the flow was right after all
+    flt.map_rescaled(1.0 / (1.0 + flt.map_scale_error))
+    after_fresh = flt.flow_scale
+    for k in range(12):
+        flt.predict(10.0, 10.0)
+        assert flt.observe_baro_window(1.0 / 1.005, 0.012, since_flow_window_s=60.0 + 10.0 * k)
+        flt.map_rescaled(1.0 / (1.0 + flt.map_scale_error))
+    moved = abs(flt.flow_scale - after_fresh)
+    if within_s:
+        assert moved == 0.0
+        assert np.all(np.linalg.eigvalsh(flt.P) > 0)
+    else:
+        assert moved > 0.002
+    with pytest.raises(ConfigError):
+        FlowScaleConfig(climbs_move_flow_within_s=-1.0)

@@ -119,3 +119,35 @@ def test_a_survey_a_few_centimetres_off_the_plane_is_still_solved_two_surfaces_a
     assert fix is not None and np.linalg.norm(fix.T_world_cam.t - T.t) < 0.06
     corners[1][:2, 1] -= 0.3  # its top edge on another surface: no one plane through the pair
     assert TargetLocator(TargetSurvey(corners), scn.camera).locate(gray, T) is None
+
+
+def test_the_drones_heading_steadies_a_facade_fix_along_the_wall_unless_it_is_far_off(target_world):
+    """Facing a wall from 6 m, a pair's yaw trades against the camera's position along it; the drone's own heading
+    (here 0.1 deg off) as a prior takes most of that error out. A heading 5 deg off is left out: the fix is then
+    the markers' (and the tilt prior's) alone, to the digit."""
+    from scipy.spatial.transform import Rotation
+
+    scn, world, renderer = target_world
+    survey = world.target_survey()
+    plain = TargetLocator(survey, scn.camera)
+    headed = TargetLocator(survey, scn.camera, TargetConfig(heading_prior_deg=0.3))
+    rng = np.random.default_rng(4)
+    along_plain, along_headed = [], []
+    for k in range(8):
+        T = Pose.from_yaw_pitch(np.array([rng.uniform(1.8, 3.0), rng.uniform(-6.4, -5.8), 1.5]),
+                                np.radians(90.0 + rng.normal(0, 1.0)), np.radians(rng.uniform(-3, 3)))
+        gray = _gray(renderer, T, scn.camera, seed=k)
+        guess = Pose(Rotation.from_rotvec([0, 0, np.radians(0.1)]).as_matrix() @ T.R, T.t + rng.normal(0, 0.3, 3))
+        a, b = plain.locate(gray, guess), headed.locate(gray, guess)
+        assert a is not None and b is not None
+        along_plain.append(abs(a.T_world_cam.t[0] - T.t[0]))
+        along_headed.append(abs(b.T_world_cam.t[0] - T.t[0]))
+        far = Pose(Rotation.from_rotvec([0, 0, np.radians(5.0)]).as_matrix() @ T.R, guess.t)
+        c, d = plain.locate(gray, far), headed.locate(gray, far)
+        assert np.array_equal(c.T_world_cam.t, d.T_world_cam.t)
+    assert np.median(along_headed) < 0.5 * np.median(along_plain), (along_plain, along_headed)
+    assert max(along_headed) < 0.04
+    with pytest.raises(ConfigError):
+        TargetConfig(heading_prior_deg=-1.0)
+    with pytest.raises(ConfigError):
+        TargetConfig(heading_gate_deg=0.0)

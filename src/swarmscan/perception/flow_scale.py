@@ -102,6 +102,14 @@ class FlowScaleConfig:
     """... and from the flow between them, growing with the time between the fixes, metres per square-root second:
     its white noise integrated (0.05 m/s at 20 Hz: 0.011) and the estimated heading's wander, which turns the
     flow's displacement on each snake row by a different angle."""
+    climbs_move_flow_within_s: float = 0.0
+    """A climb moves the flow's scale (through the correlation the flow windows left between it and the map's)
+    only if a flow window was taken within this long before it, seconds (0: always). Why: a window says "the flow
+    over the map in view", and what a climb later finds of the map's scale says something of the flow only while
+    the map in view is the one the windows compared the flow with. Without windows for minutes (the position
+    filter refusing PnP, which is when they are not taken) that link is stale, and each climb's correction moved
+    the flow's scale anyway: on a flight with a perfect barometer one drone's flow scale went 1.03 -> 1.078 (the
+    truth 0.986) over twelve climbs and 140 s without a window, and its roof came out 8 % short."""
     new_map_prior_std: float = 0.05
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
@@ -131,6 +139,9 @@ class FlowScaleConfig:
                      "scale_change_max_flow_std"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"flow_scale.{name} must be > 0, got {getattr(self, name)}")
+        if not self.climbs_move_flow_within_s >= 0:
+            raise ConfigError(f"flow_scale.climbs_move_flow_within_s must be >= 0 (0: always), got "
+                              f"{self.climbs_move_flow_within_s}")
         if self.map_drift_per_sqrt_m < 0 or self.flow_drift_per_sqrt_s < 0:
             raise ConfigError("flow_scale random walks must be >= 0")
         if self.cusum_slack < 0:
@@ -177,11 +188,13 @@ class FlowMapScaleFilter:
         """An observation ``y = H x + noise(r)``'s innovation and its variance."""
         return y - float(H @ self.x), float(H @ self.P @ H) + r
 
-    def _update(self, y: float, H: np.ndarray, r: float, gate: bool = True) -> bool:
+    def _update(self, y: float, H: np.ndarray, r: float, gate: bool = True, move_flow: bool = True) -> bool:
         innov, S = self._innovation(y, H, r)
         if gate and innov * innov > _CHI2_1DOF_GATE * S:
             return False
         K = self.P @ H / S
+        if not move_flow:
+            K[0] = 0.0  # the flow's scale considered, not estimated, by this update (Joseph form stays right)
         self.x = self.x + K * innov
         I_KH = np.eye(2) - np.outer(K, H)
         self.P = I_KH @ self.P @ I_KH.T + np.outer(K, K) * r
@@ -216,12 +229,17 @@ class FlowMapScaleFilter:
             self.n_scale_changes += 1
             logger.debug("map scale change detected by the flow windows (%d so far)", self.n_scale_changes)
 
-    def observe_baro_window(self, slope: float, rel_std: float, gate: bool = True) -> bool:
+    def observe_baro_window(self, slope: float, rel_std: float, gate: bool = True,
+                            since_flow_window_s: float | None = None) -> bool:
         """One climb: barometric over visual height change (true / map length), with its relative error; ``gate``
-        False takes it whatever the filter believes (a measurement whose own checks bound its error)."""
+        False takes it whatever the filter believes (a measurement whose own checks bound its error).
+        ``since_flow_window_s``: how long ago the last flow window was taken (None: never), which decides with
+        ``climbs_move_flow_within_s`` whether the climb may move the flow's scale."""
         if not (np.isfinite(slope) and slope > 0 and rel_std > 0):
             return False
-        ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2, gate)
+        within = self.config.climbs_move_flow_within_s
+        move_flow = within <= 0 or (since_flow_window_s is not None and since_flow_window_s <= within)
+        ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2, gate, move_flow)
         self.n_baro_windows += ok
         return ok
 
@@ -237,12 +255,13 @@ class FlowMapScaleFilter:
         return ok
 
     def absolute_correction(self, slope: float, rel_std: float, min_correction: float,
-                            gate: bool = True) -> float | None:
+                            gate: bool = True, since_flow_window_s: float | None = None) -> float | None:
         """An observation of the map's whole scale (true over map length, like a climb's, with its relative
         error), and the factor to scale the map by so that it agrees with the posterior — already booked
         (:meth:`map_rescaled`). None if the observation is gated out (``gate``) or the correction is below
-        ``min_correction``: the caller then leaves the map as it is."""
-        if not self.observe_baro_window(slope, rel_std, gate):
+        ``min_correction``: the caller then leaves the map as it is. ``since_flow_window_s`` as for
+        :meth:`observe_baro_window`."""
+        if not self.observe_baro_window(slope, rel_std, gate, since_flow_window_s):
             return None
         b = 1.0 / (1.0 + self.map_scale_error)
         if abs(b - 1.0) < min_correction:

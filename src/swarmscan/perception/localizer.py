@@ -340,6 +340,8 @@ class DroneLocalizer:
         self.longest_pnp_refusal_s = 0.0
         """The longest run of consecutive frames whose PnP position was refused, seconds (first to last)."""
         self._pnp_refused_since_s: float | None = None
+        self._last_flow_window_s: float | None = None
+        """When the flow/map filter last took a flow window (the climbs' link to the flow's scale ages from it)."""
         self._p_prev: np.ndarray | None = None
         self._fix_ref: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, xy, raw flow disp) at a fix
         self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
@@ -476,6 +478,12 @@ class DroneLocalizer:
             self._piece_t_s = oldest
         self._last_map_t_s = t_s
 
+    def _since_flow_window_s(self) -> float | None:
+        """Seconds since the flow/map filter last took a flow window (None: never)."""
+        if self._last_flow_window_s is None or self._t_s is None:
+            return None
+        return self._t_s - self._last_flow_window_s
+
     def _restart_scale_windows(self) -> None:
         """The flow/map windows in progress would straddle a change of the map (a rescale, a turn, a new piece):
         start them again from the next PnP pose."""
@@ -504,7 +512,8 @@ class DroneLocalizer:
             if length >= fc.min_move_m:
                 k = float(d_flow @ d_map / (d_map @ d_map))
                 self.flow_filter.predict(0.0, t - t0)
-                self.flow_filter.observe_flow_window(k, length)
+                if self.flow_filter.observe_flow_window(k, length):
+                    self._last_flow_window_s = t
                 self._scale_hist = [self._scale_hist[-1]]
                 b = self.flow_filter.proposed_correction()
                 if b is not None and may_rescale:
@@ -813,7 +822,8 @@ class DroneLocalizer:
         dz_map = float(T_vis.t[2]) - z0
         dh = self._frame_height_m + self._height_offset0_m - z0
         obs = self.height_scale.observe(dz_map, dh, pitch_rad)
-        b = None if obs is None else self.flow_filter.absolute_correction(*obs, self.config.height_scale.min_correction)
+        b = None if obs is None else self.flow_filter.absolute_correction(
+            *obs, self.config.height_scale.min_correction, since_flow_window_s=self._since_flow_window_s())
         if b is None:
             return T_vis
         logger.info("map scaled by %.4f about the start from the height climbed (%.1f m; flow scale %.4f)", b, dh,
@@ -834,7 +844,8 @@ class DroneLocalizer:
         landmarks tracked now or created since then are rescaled (the map near the camera), not the whole piece."""
         if not (np.isfinite(ratio) and abs(ratio - 1.0) <= max_deviation):
             return None
-        b = self.flow_filter.absolute_correction(ratio, rel_std, self.config.height_scale.min_correction, gate=False)
+        b = self.flow_filter.absolute_correction(ratio, rel_std, self.config.height_scale.min_correction, gate=False,
+                                                 since_flow_window_s=self._since_flow_window_s())
         if b is None:
             return None
         lm = self.landmarks
@@ -1042,7 +1053,8 @@ class DroneLocalizer:
             n_windows = self.scale_observer.n_windows
             b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m)
             if self.scale_observer.n_windows > n_windows and self.scale_observer.last_window is not None:
-                self.flow_filter.observe_baro_window(*self.scale_observer.last_window)
+                self.flow_filter.observe_baro_window(*self.scale_observer.last_window,
+                                                     since_flow_window_s=self._since_flow_window_s())
                 b_local = self.flow_filter.proposed_correction()
                 if b_local is not None:  # about the camera: T_vis stays where it is
                     self._rescale_local(b_local, T_vis.t, frame.t_s - c.scale.window_s)

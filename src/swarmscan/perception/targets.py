@@ -49,6 +49,16 @@ class TargetConfig:
     tilt_prior_deg: float = 0.5
     """The drone's own roll and pitch (its IMU's) weigh in on the pose with this spread, degrees (0: the markers
     alone); `bench/bench_targets.py` compares."""
+    heading_prior_deg: float = 0.0
+    """The drone's own heading weighs in on the pose with this spread, degrees (0: not used). Facing a facade, a
+    pair's yaw trades against the camera's position along the wall: re-rendered from the true poses of six
+    ``paper-targets`` flights' facade sightings (6-7 m from the plates), the fixes' yaw was 0.55-0.76 deg off
+    (median) and their error along the wall followed it at ~0.1 m per degree (correlation 0.98-0.99), where the
+    drones' own heading was right to 0.09-0.14 deg (the walls give it)."""
+    heading_gate_deg: float = 2.0
+    """The heading prior is left out of a pose whose markers alone put its yaw farther than this from the drone's,
+    degrees: right after take-off, before the walls have given the heading, the drones' estimates were 2.6-5 deg
+    off, and a prior that tight would pull the fix with them (the markers alone were 1-2.8 deg off there)."""
     view_margin_px: float = 40.0
     """A target counts as in view when its projected centre is this far inside the image or closer, pixels."""
     max_off_plane_m: float = 0.1
@@ -94,6 +104,10 @@ class TargetConfig:
     def __post_init__(self) -> None:
         if not self.tilt_prior_deg >= 0:
             raise ConfigError(f"targets.tilt_prior_deg must be >= 0, got {self.tilt_prior_deg}")
+        if not self.heading_gate_deg > 0:
+            raise ConfigError(f"targets.heading_gate_deg must be > 0, got {self.heading_gate_deg}")
+        if not self.heading_prior_deg >= 0:
+            raise ConfigError(f"targets.heading_prior_deg must be >= 0 (0: not used), got {self.heading_prior_deg}")
         if not self.scale_window_s >= 0:
             raise ConfigError(f"targets.scale_window_s must be >= 0 (0: the whole piece), got {self.scale_window_s}")
         for name in ("every_s", "min_side_px", "max_rms_px", "observation_std_m", "max_off_plane_m"):
@@ -132,6 +146,14 @@ class MapScaleMeasurement:
     """Its relative error."""
     n_points: int
     """Landmarks it rests on."""
+
+
+def _yaw_between(R_world_cam: np.ndarray, R_world_cam_ref: np.ndarray) -> float:
+    """The rotation from the reference attitude to ``R_world_cam`` about the world's vertical, radians (its rotation
+    vector's z, in the world: whichever way the camera looks, down at a roof or at a wall)."""
+    from scipy.spatial.transform import Rotation
+
+    return float(Rotation.from_matrix(R_world_cam @ R_world_cam_ref.T).as_rotvec()[2])
 
 
 def load_survey(path: str | Path) -> TargetSurvey:
@@ -301,30 +323,39 @@ class TargetLocator:
             log.debug("targets %s: pose not trusted (rms %.2f px, another pose %.2f px)", ids, rms,
                       rivals[0] if rivals else np.nan)
             return None
-        if c.tilt_prior_deg > 0:
-            rv, tv = self._with_tilt_prior(local, img_px, rv, tv, R_world_plane, T_world_cam_guess.R)
+        markers_yaw = _yaw_between(R_world_plane @ cv2.Rodrigues(rv)[0].T, T_world_cam_guess.R)
+        use_heading = c.heading_prior_deg > 0 and abs(markers_yaw) <= np.radians(c.heading_gate_deg)
+        if c.tilt_prior_deg > 0 or use_heading:
+            rv, tv = self._with_attitude_prior(local, img_px, rv, tv, R_world_plane, T_world_cam_guess.R, use_heading)
         R_cam_plane = cv2.Rodrigues(rv)[0]
         T_cam_plane = Pose(R_cam_plane, tv.ravel())
         T_world_plane = Pose(R_world_plane, origin)
         return TargetFix(T_world_plane @ T_cam_plane.inverse(), ids, rms)
 
-    def _with_tilt_prior(self, local, img_px, rv, tv, R_world_plane, R_world_cam_guess):
-        """The pose refined with the drone's own tilt as a prior: a pair side by side leaves the rotation about
-        the line joining them loose, and with it the camera's centre across that line (the height on a facade);
-        the IMU's roll and pitch are good to a few tenths of a degree."""
+    def _with_attitude_prior(self, local, img_px, rv, tv, R_world_plane, R_world_cam_guess, use_heading: bool):
+        """The pose refined with the drone's own attitude as a prior. Its tilt: a pair side by side leaves the
+        rotation about the line joining them loose, and with it the camera's centre across that line (the height
+        on a facade); the IMU's roll and pitch are good to a few tenths of a degree. Its heading: facing a wall,
+        the pair's yaw trades against the position along it (``heading_prior_deg``)."""
         import cv2
         from scipy.optimize import least_squares
 
+        c = self.config
         K, dist = self.intrinsics.K, self.intrinsics.dist_coeffs
         down_cam_guess = R_world_cam_guess.T @ np.array([0.0, 0.0, -1.0])
         down_plane = R_world_plane.T @ np.array([0.0, 0.0, -1.0])
-        sigma_px, sigma_rad = 0.5, np.radians(self.config.tilt_prior_deg)
+        sigma_px = 0.5
 
         def residuals(p):
             proj, _ = cv2.projectPoints(local, p[:3], p[3:], K, dist)
-            down_cam = cv2.Rodrigues(p[:3])[0] @ down_plane
-            return np.concatenate([(proj.reshape(-1, 2) - img_px).ravel() / sigma_px,
-                                   (down_cam - down_cam_guess) / sigma_rad])
+            R_cam_plane = cv2.Rodrigues(p[:3])[0]
+            r = [(proj.reshape(-1, 2) - img_px).ravel() / sigma_px]
+            if c.tilt_prior_deg > 0:
+                r.append((R_cam_plane @ down_plane - down_cam_guess) / np.radians(c.tilt_prior_deg))
+            if use_heading:
+                yaw = _yaw_between(R_world_plane @ R_cam_plane.T, R_world_cam_guess)
+                r.append([yaw / np.radians(c.heading_prior_deg)])
+            return np.concatenate(r)
 
         p = least_squares(residuals, np.concatenate([rv.ravel(), tv.ravel()]), method="lm").x
         return p[:3].reshape(3, 1), p[3:].reshape(3, 1)
