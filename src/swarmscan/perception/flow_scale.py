@@ -102,14 +102,17 @@ class FlowScaleConfig:
     """... and from the flow between them, growing with the time between the fixes, metres per square-root second:
     its white noise integrated (0.05 m/s at 20 Hz: 0.011) and the estimated heading's wander, which turns the
     flow's displacement on each snake row by a different angle."""
-    climbs_move_flow_within_s: float = 0.0
+    climbs_move_flow_within_s: float = 20.0
     """A climb moves the flow's scale (through the correlation the flow windows left between it and the map's)
     only if a flow window was taken within this long before it, seconds (0: always). Why: a window says "the flow
     over the map in view", and what a climb later finds of the map's scale says something of the flow only while
     the map in view is the one the windows compared the flow with. Without windows for minutes (the position
     filter refusing PnP, which is when they are not taken) that link is stale, and each climb's correction moved
     the flow's scale anyway: on a flight with a perfect barometer one drone's flow scale went 1.03 -> 1.078 (the
-    truth 0.986) over twelve climbs and 140 s without a window, and its roof came out 8 % short."""
+    truth 0.986) over twelve climbs and 140 s without a window, and its roof came out 8 % short; replayed with
+    20 s, MAE 0.593 -> 0.387 m, the flow's scale 0.989 at the end. Flown on twelve ``paper-targets`` seeds against
+    0 (docs/localization.md): mean MAE 0.295 -> 0.291 m, lower on eight, the same on
+    three, higher on one."""
     new_map_prior_std: float = 0.05
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
@@ -233,12 +236,13 @@ class FlowMapScaleFilter:
                             since_flow_window_s: float | None = None) -> bool:
         """One climb: barometric over visual height change (true / map length), with its relative error; ``gate``
         False takes it whatever the filter believes (a measurement whose own checks bound its error).
-        ``since_flow_window_s``: how long ago the last flow window was taken (None: never), which decides with
-        ``climbs_move_flow_within_s`` whether the climb may move the flow's scale."""
+        ``since_flow_window_s``: how long ago the last flow window was taken, which decides with
+        ``climbs_move_flow_within_s`` whether the climb may move the flow's scale (None: none yet, or not told;
+        then it may: a correlation there is the prior's, not a window's)."""
         if not (np.isfinite(slope) and slope > 0 and rel_std > 0):
             return False
         within = self.config.climbs_move_flow_within_s
-        move_flow = within <= 0 or (since_flow_window_s is not None and since_flow_window_s <= within)
+        move_flow = within <= 0 or since_flow_window_s is None or since_flow_window_s <= within
         ok = self._update(math.log(slope), np.array([0.0, -1.0]), rel_std ** 2, gate, move_flow)
         self.n_baro_windows += ok
         return ok

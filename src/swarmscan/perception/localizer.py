@@ -479,7 +479,7 @@ class DroneLocalizer:
         self._last_map_t_s = t_s
 
     def _since_flow_window_s(self) -> float | None:
-        """Seconds since the flow/map filter last took a flow window (None: never)."""
+        """Seconds since the flow/map filter last took a flow window (None: none yet)."""
         if self._last_flow_window_s is None or self._t_s is None:
             return None
         return self._t_s - self._last_flow_window_s
