@@ -56,7 +56,9 @@ class TargetConfig:
     pair's yaw trades against the camera's position along the wall: re-rendered from the true poses of six
     ``paper-targets`` flights' facade sightings (6-7 m from the plates), the fixes' yaw was 0.55-0.76 deg off
     (median) and their error along the wall followed it at ~0.1 m per degree (correlation 0.98-0.99), where the
-    drones' own heading was right to 0.09-0.14 deg (the walls give it)."""
+    drones' own heading was right to 0.09-0.14 deg (the walls give it). With 0.3 the facades' fixes came within
+    1-2.5 cm along the wall, but the flights were not better (five seeds: mean MAE +0.017 +- 0.010 m, lower on one;
+    docs/localization.md): the drift between sightings, not the fixes, is what they lack. Off."""
     heading_gate_deg: float = 2.0
     """The heading prior is left out of a pose whose markers alone put its yaw farther than this from the drone's,
     degrees: right after take-off, before the walls have given the heading, the drones' estimates were 2.6-5 deg
@@ -325,8 +327,9 @@ class TargetLocator:
             log.debug("targets %s: pose not trusted (rms %.2f px, another pose %.2f px)", ids, rms,
                       rivals[0] if rivals else np.nan)
             return None
-        markers_yaw = _yaw_between(R_world_plane @ cv2.Rodrigues(rv)[0].T, T_world_cam_guess.R)
-        use_heading = c.heading_prior_deg > 0 and abs(markers_yaw) <= np.radians(c.heading_gate_deg)
+        gate_rad = np.radians(c.heading_gate_deg)
+        use_heading = c.heading_prior_deg > 0 and \
+            abs(_yaw_between(R_world_plane @ cv2.Rodrigues(rv)[0].T, T_world_cam_guess.R)) <= gate_rad
         if c.tilt_prior_deg > 0 or use_heading:
             rv, tv = self._with_attitude_prior(local, img_px, rv, tv, R_world_plane, T_world_cam_guess.R, use_heading)
         R_cam_plane = cv2.Rodrigues(rv)[0]
