@@ -14,6 +14,9 @@ target sighting (``trajectories/corrections.json``): how far the estimate is fro
 absolute fix, and how much of the MAE comes from the stretches far from one. ``--by-height`` gives the mean
 signed height error in front of each facade by the true height, 4 m at a time, and on how many drones it is
 positive (a map too tall or too short shows as an error growing with the height, of one sign on most drones).
+``--fixes`` gives the error of the sightings themselves (where the targets put the camera) against the true
+position at each sighting's time (interpolated), per segment: median and 90th percentile of |error| per axis and
+the mean signed error, centimetres.
 """
 
 from __future__ import annotations
@@ -52,14 +55,17 @@ def _report() -> None:
                     help="also split the error by the time since the drone's last target sighting")
     ap.add_argument("--by-height", action="store_true",
                     help="also the mean signed height error in front of each facade by the true height")
+    ap.add_argument("--fixes", action="store_true",
+                    help="also the target sightings' own error against the truth, per segment")
     args = ap.parse_args()
+    fix_err: dict[str, list[np.ndarray]] = {k: [] for k in ("front", "back", "roof", "elsewhere")}
     by_height: dict[tuple[str, int], list[float]] = {}  # (facade, bin) -> each drone's mean signed z error
     sums: dict[str, list] = {k: [0, np.zeros(4)] for k in ("front", "back", "roof", "elsewhere")}
     since_label = [f"{a:.0f}-{b:.0f} s" for a, b in zip(SINCE_S[:-1], SINCE_S[1:], strict=True)] + ["none yet"]
     since_n, since_sum = np.zeros(len(since_label), int), np.zeros(len(since_label))
     for root in args.run:
         run = RunFolder(root)
-        sightings = load_corrections(run.corrections) if args.since_sighting else {}
+        sightings = load_corrections(run.corrections) if args.since_sighting or args.fixes else {}
         box = json.loads(run.mission.read_text(encoding="utf-8"))["building"]
         lo, hi = np.asarray(box["min"], float), np.asarray(box["max"], float)
         for est_path in sorted(run.trajectories.glob("*.est.tum")):
@@ -68,10 +74,7 @@ def _report() -> None:
             ie, ig = associate(est.t_s, gt.t_s)
             g = gt.positions[ig]
             e = est.positions[ie] - g
-            below_roof = g[:, 2] <= hi[2]
-            where = {"front": (g[:, 1] < lo[1]) & below_roof, "back": (g[:, 1] > hi[1]) & below_roof,
-                     "roof": g[:, 2] > hi[2]}
-            where["elsewhere"] = ~(where["front"] | where["back"] | where["roof"])
+            where = _segments(g, lo, hi)
             for k, m in where.items():
                 sums[k][0] += int(m.sum())
                 sums[k][1] += np.concatenate([np.abs(e[m]).sum(axis=0), [np.linalg.norm(e[m], axis=1).sum()]])
@@ -80,8 +83,15 @@ def _report() -> None:
                     bins = np.floor(g[where[k], 2] / HEIGHT_BIN_M).astype(int)
                     for b in np.unique(bins):
                         by_height.setdefault((k, int(b)), []).append(float(e[where[k], 2][bins == b].mean()))
+            fixes = sightings[drone].target_sightings if drone in sightings else []
+            if args.fixes and fixes:
+                t_f = np.array([f.t_s for f in fixes])
+                inside = (t_f >= gt.t_s[0]) & (t_f <= gt.t_s[-1])
+                g_f = np.stack([np.interp(t_f, gt.t_s, gt.positions[:, k]) for k in range(3)], axis=1)
+                e_f = np.array([f.position_world_m for f in fixes]) - g_f
+                for k, m in _segments(g_f, lo, hi).items():
+                    fix_err[k].extend(e_f[m & inside])
             if args.since_sighting:
-                fixes = sightings[drone].target_sightings if drone in sightings else []
                 t_fix = np.array([-np.inf] + sorted(f.t_s for f in fixes))  # -inf: before the first one
                 t = gt.t_s[ig]
                 since = t - t_fix[np.searchsorted(t_fix, t, side="right") - 1]
@@ -101,6 +111,15 @@ def _report() -> None:
         for label, n, s in zip(since_label, since_n, since_sum, strict=True):
             if n:
                 print(f"  {label:12s} {n / total:5.1%}   {s / n:.3f}   {s / since_sum.sum():5.1%}")
+    if args.fixes:
+        print("target sightings' own error against the truth: fixes, |error| median / p90 per axis x / y / z, mean "
+              "signed (cm)")
+        for k, v in fix_err.items():
+            if v:
+                a = 100 * np.array(v)
+                f = lambda x: " / ".join(f"{c:.1f}" for c in x)  # noqa: E731
+                print(f"  {k:10s} {len(a):4d}   median {f(np.median(np.abs(a), 0))}   p90 "
+                      f"{f(np.percentile(np.abs(a), 90, 0))}   mean signed {f(a.mean(0))}")
     if args.by_height:
         print(f"mean signed height error (m) by true height, {HEIGHT_BIN_M:.0f} m bins: mean over the drones "
               "(drones above zero / drones)")
@@ -108,6 +127,15 @@ def _report() -> None:
             cells = [f"{b * HEIGHT_BIN_M:.0f} m {np.mean(v):+.3f} ({sum(x > 0 for x in v)}/{len(v)})"
                      for (kk, b), v in sorted(by_height.items()) if kk == k]
             print(f"  {k:6s} " + ", ".join(cells))
+
+
+def _segments(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, np.ndarray]:
+    """Which of the true positions ``g`` (N, 3) are in front of the front or back facade, over the roof, or
+    elsewhere, against the rough building box ``lo``..``hi``: masks (N,)."""
+    below_roof = g[:, 2] <= hi[2]
+    where = {"front": (g[:, 1] < lo[1]) & below_roof, "back": (g[:, 1] > hi[1]) & below_roof, "roof": g[:, 2] > hi[2]}
+    where["elsewhere"] = ~(where["front"] | where["back"] | where["roof"])
+    return where
 
 
 if __name__ == "__main__":
