@@ -112,7 +112,8 @@ class FlowScaleConfig:
     truth 0.986) over twelve climbs and 140 s without a window, and its roof came out 8 % short; replayed with
     20 s, MAE 0.593 -> 0.387 m, the flow's scale 0.989 at the end. Flown on twelve ``paper-targets`` seeds against
     0 (docs/localization.md): mean MAE 0.295 -> 0.291 m, lower on eight, the same on
-    three, higher on one."""
+    three, higher on one. (With ``flow_placed_maps_correlated``, off, a new piece's correlation with the flow is
+    its prior's, which this age does not see: the rule holds that back too.)"""
     new_map_prior_std: float = 0.05
     """Prior uncertainty of the scale of a piece of map triangulated afresh during a gap with no landmark in view
     (relative): its keyframes' rotations came from the IMU alone."""
