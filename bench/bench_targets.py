@@ -66,14 +66,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.views} views per kind, tilt prior {args.tilt_prior_deg} deg, heading prior "
           f"{args.heading_prior_deg} deg (the guess's tilt off by {args.tilt_error_deg} deg, its heading by "
           f"{args.heading_error_deg} deg); camera centre |error| per axis x / y / z, cm")
-    for kind, (box, yaw, pitch) in kinds.items():
+    for i_kind, (kind, (box, yaw, pitch)) in enumerate(kinds.items()):
         errs: dict[str, list] = {"pair": [], "one marker": []}
-        for _ in range(args.views):
+        for k in range(args.views):
             pos = np.array([rng.uniform(*r) for r in box])
             T = Pose.from_yaw_pitch(pos, np.radians(yaw + rng.normal(0, 1.0)),
                                     np.radians(pitch + rng.uniform(-5.0, 5.0) * (1 if pitch == 0 else 0.6)))
             rgb = renderer.render(T, K).rgb
-            gray = cv2.cvtColor(effects.apply(rgb, float(rng.uniform(0, 600))), cv2.COLOR_RGB2GRAY)
+            t_s = 10.0 * (i_kind * args.views + k)  # the exposure drift wants non-decreasing times
+            gray = cv2.cvtColor(effects.apply(rgb, t_s), cv2.COLOR_RGB2GRAY)
             off = np.append(np.radians(args.tilt_error_deg) * rng.standard_normal(2),
                             np.radians(args.heading_error_deg) * rng.standard_normal())
             guess = Pose(Rotation.from_rotvec(off).as_matrix() @ T.R, T.t + rng.normal(0, 0.3, 3))

@@ -3,10 +3,10 @@
 Where a target is in view, its four measured corners give the camera's pose in the world frame itself: absolute,
 unlike everything else a drone senses. Rendered where the ``paper-targets`` flights saw their pairs
 (`bench/bench_targets.py`: 0.8 m markers 2.4 m apart seen from 4.7-7.4 m, 640 x 480, HFOV 90 deg, the simulator's
-camera effects, the survey's 1 cm noise), the markers alone gave the camera's centre to a median of 2-12 cm per
-axis (the height across a side-by-side pair is the loose one: p90 up to 22 cm); with the drone's own tilt as a
-prior 1.1-3.7 cm (p90 <= 7.2 cm), the along-wall position then following the pair's yaw; with its heading too 0.8-2.8
-cm (p90 <= 6.2 cm); one marker alone up to 1.2 m off (its tilt is loose), hence ``min_markers`` = 2.
+camera effects, the survey's 1 cm noise), the markers alone gave the camera's centre to a median of 1.7-10.3 cm
+per axis (the height across a side-by-side pair is the loose one: p90 up to 26 cm); with the drone's own tilt as a
+prior 1.4-3.9 cm (p90 <= 7.8 cm), the along-wall position then following the pair's yaw; with its heading too 0.9-3.1
+cm (p90 <= 6.1 cm); one marker alone up to 1.8 m off (its tilt is loose), hence ``min_markers`` = 2.
 
 Only frames in which the drone's own estimate puts a target in view, facing the camera, are searched: the detector
 costs 10-25 ms a frame here, and no marker of the survey's dictionary is then taken for one of the survey's.
@@ -46,8 +46,8 @@ class TargetConfig:
     """A plane seen nearly head-on has two poses that fit; the second's reprojection error must be this many
     times the first's (else the pose is not used)."""
     observation_std_m: float = 0.05
-    """Error of the camera centre so found, per axis, metres (rendered with the tilt prior: a median of 1.1-3.7 cm,
-    p90 up to 7.2 cm, `bench/bench_targets.py`; in six flights the facades' fixes 5-10 cm along the wall)."""
+    """Error of the camera centre so found, per axis, metres (rendered with the tilt prior: a median of 1.4-3.9 cm,
+    p90 up to 7.8 cm, `bench/bench_targets.py`; in six flights the facades' fixes 5-10 cm along the wall)."""
     tilt_prior_deg: float = 0.5
     """The drone's own roll and pitch (its IMU's) weigh in on the pose with this spread, degrees (0: the markers
     alone); `bench/bench_targets.py` compares."""
