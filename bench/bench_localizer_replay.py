@@ -35,6 +35,7 @@ import pickle
 import sys
 import tempfile
 import time
+from collections import deque
 from dataclasses import MISSING, dataclass, fields, is_dataclass, replace
 from pathlib import Path
 
@@ -213,6 +214,21 @@ def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
     missing = [k for k in vars(fresh) if k not in vars(loc)]
     for k in missing:
         setattr(loc, k, getattr(fresh, k))
+    for name, part in vars(fresh).items():  # the parts' own new attributes (e.g. a new counter of an observer)
+        old = getattr(loc, name, None)
+        if type(old) is type(part) and hasattr(part, "__dict__") and not isinstance(part, np.ndarray) \
+                and name != "landmarks":
+            for k in vars(part):
+                if k not in vars(old):
+                    setattr(old, k, getattr(part, k))
+                    missing.append(f"{name}.{k}")
+    tracks = loc.vo.tracks  # tracks recorded before they knew the image they were born in: never refined
+    if "birth_key" not in vars(tracks):
+        tracks.birth_key, tracks.birth_px, tracks.current_key = np.full(len(tracks), -1, np.int64), tracks.px.copy(), -1
+        missing.append("vo.tracks.birth_key")
+    buf = loc.scale_observer._buf  # climbs' samples recorded before the vertical speed had a place in them
+    if buf and len(buf[0]) == 3:
+        loc.scale_observer._buf = deque((*b, np.nan) for b in buf)
     store, cap = loc.landmarks, loc.landmarks.xyz.shape[0]
     for k, a in vars(fresh.landmarks).items():  # arrays the store lacked: zeros (no such landmark qualifies)
         if k not in vars(store):

@@ -282,21 +282,28 @@ def test_a_new_piece_placed_by_the_flow_shares_the_flow_scales_uncertainty_only_
         assert flt.n_new_maps == 1
 
 
-def _climb_slopes(config, rng: np.random.Generator, map_scale: float = 1.0) -> tuple[float, float, int]:
+def _climb_slopes(config, rng: np.random.Generator, map_scale: float = 1.0,
+                  vz_noise_mps: float | None = None) -> tuple[float, float, int]:
     """One 4.5 m climb at 0.9 m/s between level stretches, seen by the paper scenario's barometer (25 Hz, 5 cm white
     noise, 0.15 m drift over 60 s) in a map scaled by ``map_scale``: the windows' slopes combined by their stated
-    errors, that combined error, and how many windows."""
+    errors, that combined error, and how many windows. With ``vz_noise_mps`` the vertical speed too (that white
+    noise, no bias), integrated."""
     from swarmscan.perception.scale import BaroScaleObserver
 
     obs = BaroScaleObserver(config)
     windows = []
     drift, phi = 0.15 * rng.standard_normal(), np.exp(-0.04 / 60.0)
+    h_vz = 0.0
     for k in range(int(25 * (6.0 + 4.5 / 0.9))):
         t = k / 25.0
         z = float(np.clip((t - 3.0) * 0.9, 0.0, 4.5))
         drift = phi * drift + 0.15 * np.sqrt(1.0 - phi ** 2) * rng.standard_normal()
+        if vz_noise_mps is not None:
+            t_prev = t - 0.04  # the speed over the last step, as the localizer integrates it
+            h_vz += 0.04 * ((0.9 if 3.0 <= t_prev < 8.0 else 0.0) + vz_noise_mps * rng.standard_normal())
         n = obs.n_windows
-        obs.add(t, map_scale * z, z + drift + 0.05 * rng.standard_normal())
+        obs.add(t, map_scale * z, z + drift + 0.05 * rng.standard_normal(),
+                h_vz if vz_noise_mps is not None else np.nan)
         if obs.n_windows > n:
             windows.append(obs.last_window)
     w = np.array(windows)
@@ -322,6 +329,33 @@ def test_one_window_per_whole_climb_tells_the_scale_better_than_short_windows():
     assert 0.7 < stated[True] / spread[True] < 1.3  # its stated error is about right
     with pytest.raises(ConfigError):
         ScaleConfig(climb_end_m=0.0)
+
+
+def test_the_vertical_speed_halves_a_climbs_scale_error():
+    """The barometer's drift over a climb's seconds limits its window to ~1.5 %; the vertical speed (8 cm/s white
+    noise at 25 Hz, the paper scenario's) integrated over the same window tells the climb to ~0.9 %, and the two
+    together to ~0.75 %, each window saying so. A vertical speed off by more than ``max_correction`` (a sensor
+    fault) is left out of its window rather than taken."""
+    from swarmscan.perception.scale import BaroScaleObserver, ScaleConfig
+
+    spread, stated = {}, {}
+    for vz in (None, 0.08):
+        rng = np.random.default_rng(3)
+        config = ScaleConfig(climb_vz_std_m=0.04)
+        r = np.array([_climb_slopes(config, rng, map_scale=1.02, vz_noise_mps=vz) for _ in range(150)])
+        assert np.all(r[:, 2] == 1) and abs(np.mean(r[:, 0]) - 1.0 / 1.02) < 0.003  # unbiased
+        spread[vz], stated[vz] = float(np.std(r[:, 0])), float(np.mean(r[:, 1]))
+        assert 0.7 < stated[vz] / spread[vz] < 1.3
+    assert spread[0.08] < 0.65 * spread[None]
+    # a vertical speed reading twice the climb: the window keeps the barometer's slope alone
+    obs = BaroScaleObserver(ScaleConfig(climb_vz_std_m=0.04))
+    for k in range(250):
+        t = k / 25.0
+        z = float(np.clip((t - 3.0) * 0.9, 0.0, 4.5))
+        obs.add(t, z, z, 2.0 * z)
+    assert obs.n_windows == 1 and obs.n_vz_windows == 0 and obs.last_window[0] == pytest.approx(1.0)
+    with pytest.raises(ConfigError):
+        ScaleConfig(climb_vz_std_m=-0.01)
 
 
 @pytest.mark.parametrize("within_s", [0.0, 30.0])

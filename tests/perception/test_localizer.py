@@ -298,6 +298,35 @@ def test_a_climb_before_the_first_row_gives_the_row_the_barometers_scale(tall_fa
     assert np.count_nonzero(climbed < plain) >= 3
 
 
+def test_the_climbs_take_the_vertical_speed_when_asked_and_not_through_a_gap(tall_facade):
+    """With ``scale.climb_vz_std_m`` the localizer integrates the reported vertical speed and the climb's window
+    takes it with the barometer; a telemetry sample without one (NaN) leaves it out of the window it falls in,
+    rather than integrating a speed that was not reported."""
+    import dataclasses
+
+    from seqgen import TelemetryNoise, make_sequence
+
+    from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+    from swarmscan.perception.scale import ScaleConfig
+
+    scn, renderer = tall_facade
+    path = np.array([(1.0, -5.0, 2.0), (1.0, -5.0, 8.0), (6.0, -5.0, 8.0)])
+    seq = make_sequence(renderer, scn.camera, path, np.pi / 2, 0.0, speed_mps=1.0, fps=scn.frame_rate_hz,
+                        telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=1)
+    config = LocalizerConfig(scale=ScaleConfig(climb_vz_std_m=0.04))
+    for gap in (False, True):
+        loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0], config)
+        for i, (frame, tm) in enumerate(zip(seq.frames, seq.telemetry, strict=True)):
+            if gap and i == 15 and tm:  # mid-climb: one sample without a vertical speed
+                v = np.array(tm[0].velocity_flu_mps, float)
+                v[2] = np.nan
+                tm = [dataclasses.replace(tm[0], velocity_flu_mps=v), *tm[1:]]
+            loc.update(frame, tm)
+        obs = loc.scale_observer
+        assert obs.n_windows >= 1
+        assert obs.n_vz_windows == (0 if gap else obs.n_windows)
+
+
 def test_a_shifted_frame_goes_on_shifted(snake_sequence):
     """What the center's consensus rests on (``DroneLocalizer.shift_frame``): everything metric moves together,
     so the localizer goes on as it would have, displaced — no jump back towards the old frame from a landmark,

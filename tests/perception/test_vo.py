@@ -29,3 +29,39 @@ def test_relative_pose_between_rendered_frames(snake_sequence):
         assert _angle_deg(rel.R_a_b.T @ T_true.R) < 0.3
         t_dir = T_true.t / np.linalg.norm(T_true.t)
         assert np.degrees(np.arccos(np.clip(rel.t_a_b_dir @ t_dir, -1, 1))) < 3.0
+
+
+def test_tracks_refined_on_their_first_image_do_not_drift(snake_sequence):
+    """Frame-to-frame KLT takes each frame's patch as the next template, so a track's sub-pixel errors add up; the
+    VO refines every track on the image it was born in. Tracks followed by the VO itself over 20 frames of the
+    rendered facade (4 m of flight), scored against the truth (each corner's true 3D point from the first frame's
+    depth, projected with the true poses): with the refinement their error's 90th percentile is well below the
+    frame-to-frame tracks'."""
+    from swarmscan.perception.vo import VisualOdometry, VOConfig
+
+    seq = snake_sequence
+    K = seq.intrinsics
+
+    def errors(refine: bool, a: int, n: int = 20) -> np.ndarray:
+        vo = VisualOdometry(K, VOConfig(refine_on_birth=refine))
+        vo.process(seq.frames[a].image_rgb)
+        ids0, px0 = vo.tracks.ids.copy(), vo.tracks.px.astype(float)
+        depth = seq.depth_true[a][np.round(px0[:, 1]).astype(int), np.round(px0[:, 0]).astype(int)]
+        X_cam = np.stack([(px0[:, 0] - K.cx) / K.fx, (px0[:, 1] - K.cy) / K.fy, np.ones(len(px0))], 1) * depth[:, None]
+        X = seq.T_world_cam_true[a].apply(X_cam)
+        for k in range(a + 1, a + n + 1):
+            vo.process(seq.frames[k].image_rgb)
+        alive = np.isin(ids0, vo.tracks.ids)
+        p_cam = seq.T_world_cam_true[a + n].inverse().apply(X[alive])
+        uv = np.stack([K.fx * p_cam[:, 0] / p_cam[:, 2] + K.cx, K.fy * p_cam[:, 1] / p_cam[:, 2] + K.cy], 1)
+        at = {int(i): j for j, i in enumerate(vo.tracks.ids)}
+        tracked = vo.tracks.px[[at[int(i)] for i in ids0[alive]]]
+        return np.linalg.norm(tracked - uv, axis=1)
+
+    p90 = {}
+    for refine in (False, True):
+        e = np.concatenate([errors(refine, a) for a in (30, 90)])
+        assert len(e) > 150
+        p90[refine] = float(np.percentile(e, 90))
+    print(f"tracks' error after 20 frames, p90: frame to frame {p90[False]:.2f} px, refined {p90[True]:.2f} px")
+    assert p90[True] < 0.7 * p90[False]

@@ -292,6 +292,8 @@ class DroneLocalizer:
         self.flow_filter = FlowMapScaleFilter(self.config.flow_scale)
         """Flow scale and local map scale (flow windows against PnP, climbs against the barometer)."""
         self._flow_disp_world = np.zeros(2)  # integrated raw horizontal flow displacement (world axes), m
+        self._vz_height_m = 0.0  # the reported vertical speed integrated since the first sample, m
+        self._vz_gap = False  # a sample without a vertical speed since the last frame: the integral missed a part
         self._map_disp = np.zeros(2)  # integrated horizontal PnP displacement, anchor jumps left out, map units
         self._last_pnp_c: np.ndarray | None = None  # the previous PnP camera centre (map)
         self._last_map_t_s = -np.inf  # when PnP last placed the camera on its landmarks
@@ -372,6 +374,10 @@ class DroneLocalizer:
                 self._t_s = tm.t_s
                 if self._last_v_world is not None:
                     self._flow_disp_world += self._last_v_world[:2] * dt
+                    if np.isfinite(self._last_v_world[2]):
+                        self._vz_height_m += float(self._last_v_world[2]) * dt
+                    else:
+                        self._vz_gap = True
             self._last_att = att
             yaws.append(float(att[2]))
             yaw = self._yaw_est(att)
@@ -1051,7 +1057,9 @@ class DroneLocalizer:
             self.R_world_cam = R_pred if not first else self.R_world_cam
         if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None:
             n_windows = self.scale_observer.n_windows
-            b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m)
+            b = self.scale_observer.add(frame.t_s, float(T_vis.t[2]), self._frame_height_m,
+                                        np.nan if self._vz_gap else self._vz_height_m)
+            self._vz_gap = False
             if self.scale_observer.n_windows > n_windows and self.scale_observer.last_window is not None:
                 self.flow_filter.observe_baro_window(*self.scale_observer.last_window,
                                                      since_flow_window_s=self._since_flow_window_s())

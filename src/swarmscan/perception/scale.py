@@ -16,6 +16,7 @@ follows (a drone far from the start jumps with every correction).
 from __future__ import annotations
 
 import logging
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -64,6 +65,19 @@ class ScaleConfig:
     barometer's drift over its few seconds and its white noise; 300 simulated 4.5 m climbs at 0.9 m/s with the
     paper scenario's barometer gave slopes spread by 1.5 %, i.e. 0.066 m; the short windows' five per climb, 2.3 %
     together)."""
+    climb_vz_std_m: float = 0.0
+    """The effective error of the climbed height told by the drone's vertical speed, integrated, over one whole
+    climb (a window), metres; 0 (the default) leaves the vertical speed out, 0.04 m is what it is in the paper
+    scenario. With it each window's slope is the barometer's and the vertical speed's (fitted alike against the
+    visual height) combined by their errors. Only with ``whole_climbs``. Why: the barometer's drift over a climb's
+    few seconds limits its window (~1.5 % of a 4.5 m climb), where the vertical speed (8 cm/s of white noise at
+    25 Hz in the paper scenario, no scale error: an inertial and barometric fusion on board) integrates over the
+    same seconds to ~4 cm: 2000 simulated climbs gave slopes spread by 0.85 % (barometer 1.47 %, both 0.76 %);
+    the 24 climbs of seed 7's first 260 s (recorded) were off by 0.6 / 0.7 / 1.3 % rms per drone against the
+    barometer's 1.2 / 1.2 / 2.3 %. Flown on the twelve ``paper-targets`` seeds at 0.04 m: the roof's rows came out
+    right to 0.76 % rms instead of 0.99 % (the flow's scale, learnt on the facades' climbs, better on ten seeds),
+    the front facade 0.230 -> 0.208 m, the roof 0.288 -> 0.274 m, but the back facade 0.348 -> 0.407 m; mean MAE
+    0.291 -> 0.295 m (+0.004 +- 0.018, lower on six): off (docs/localization.md)."""
     global_corrections: bool = False
     """Apply the accumulated correction to the whole map about the start (the model of one scale error for the
     whole flight, from the bootstrap). False: the windows only feed the local map-scale filter
@@ -76,6 +90,9 @@ class ScaleConfig:
                      "climb_height_std_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"scale.{name} must be > 0, got {getattr(self, name)}")
+        if not self.climb_vz_std_m >= 0:
+            raise ConfigError(f"scale.climb_vz_std_m must be >= 0 (0: the vertical speed left out), got "
+                              f"{self.climb_vz_std_m}")
 
 
 class BaroScaleObserver:
@@ -83,20 +100,24 @@ class BaroScaleObserver:
 
     def __init__(self, config: ScaleConfig | None = None) -> None:
         self.config = config or ScaleConfig()
-        self._buf: deque[tuple[float, float, float]] = deque()
+        self._buf: deque[tuple[float, float, float, float]] = deque()
         self._info = 1.0 / self.config.prior_std ** 2
         self._info_err = 0.0  # information-weighted sum of relative scale errors
         self.n_windows = 0
+        self.n_vz_windows = 0
+        """Windows whose slope the vertical speed's took part in."""
         self.total_correction = 1.0
         """Product of every correction applied so far (1 = the bootstrap scale was right)."""
         self.last_window: tuple[float, float] | None = None
         """The latest accepted window: (slope of barometric against visual height, its relative error), for
         observers of the map scale that need the windows one by one."""
 
-    def add(self, t_s: float, z_visual_m: float, height_baro_m: float) -> float | None:
-        """Add one sample; returns a scale factor to apply to the map (about the start) or None."""
+    def add(self, t_s: float, z_visual_m: float, height_baro_m: float,
+            height_vz_m: float = math.nan) -> float | None:
+        """Add one sample; returns a scale factor to apply to the map (about the start) or None.
+        ``height_vz_m``: the drone's vertical speed integrated since any fixed time (NaN: not reported)."""
         c = self.config
-        self._buf.append((t_s, z_visual_m, height_baro_m))
+        self._buf.append((t_s, z_visual_m, height_baro_m, height_vz_m))
         while self._buf and self._buf[0][0] < t_s - (c.climb_window_s if c.whole_climbs else c.window_s):
             self._buf.popleft()
         z = np.array([b[1] for b in self._buf])
@@ -107,21 +128,32 @@ class BaroScaleObserver:
             if np.ptp(z[last_s]) >= c.climb_end_m:
                 return None  # still climbing
         h = np.array([b[2] for b in self._buf])
-        zc, hc = z - z.mean(), h - h.mean()
-        sxx, sxy = float(zc @ zc), float(zc @ hc)
+        h_vz = np.array([b[3] for b in self._buf])
+        zc = z - z.mean()
+        sxx = float(zc @ zc)
+        slope = float(zc @ (h - h.mean())) / sxx
         self._buf.clear()  # windows do not overlap: their errors stay independent
-        if abs(sxy / sxx - 1.0) > c.max_correction:
-            logger.debug("scale window rejected: slope %.3f", sxy / sxx)
+        if abs(slope - 1.0) > c.max_correction:
+            logger.debug("scale window rejected: slope %.3f", slope)
             return None
         span = float(z.max() - z.min())
         std_m = c.climb_height_std_m if c.whole_climbs else c.window_height_std_m
+        if c.whole_climbs and c.climb_vz_std_m > 0 and np.all(np.isfinite(h_vz)):
+            slope_vz = float(zc @ (h_vz - h_vz.mean())) / sxx
+            if abs(slope_vz - 1.0) <= c.max_correction:  # both sensors' slopes, weighed by their errors
+                w_baro, w_vz = 1.0 / std_m ** 2, 1.0 / c.climb_vz_std_m ** 2
+                slope = (w_baro * slope + w_vz * slope_vz) / (w_baro + w_vz)
+                std_m = 1.0 / math.sqrt(w_baro + w_vz)
+                self.n_vz_windows += 1
+            else:
+                logger.debug("vertical speed's scale window left out: slope %.3f", slope_vz)
         info = (span / std_m) ** 2
-        # slope of barometric against visual height, relative to the scale applied so far
-        self.last_window = (sxy / sxx, std_m / span)
+        # slope of the true (barometric, vertical speed's) against the visual height, relative to the scale so far
+        self.last_window = (slope, std_m / span)
         if not c.global_corrections:
             self.n_windows += 1
             return None
-        self._info_err += info * (sxy / sxx - 1.0)
+        self._info_err += info * (slope - 1.0)
         self._info += info
         self.n_windows += 1
         b = 1.0 + self._info_err / self._info  # posterior estimate of the remaining correction
@@ -135,12 +167,12 @@ class BaroScaleObserver:
 
     def rescale_buffer(self, factor: float, z0_m: float) -> None:
         """Express buffered visual heights in the rescaled map (about height ``z0_m``)."""
-        self._buf = deque((t, z0_m + factor * (z - z0_m), h) for t, z, h in self._buf)
+        self._buf = deque((t, z0_m + factor * (z - z0_m), h, h_vz) for t, z, h, h_vz in self._buf)
 
     def shift_buffer(self, dz_m: float) -> None:
         """The pose was moved by ``dz_m`` vertically onto another part of the map (an anchor): buffered visual
         heights follow it, so that the window measures the climb and not the correction."""
-        self._buf = deque((t, z + dz_m, h) for t, z, h in self._buf)
+        self._buf = deque((t, z + dz_m, h, h_vz) for t, z, h, h_vz in self._buf)
 
 
 @dataclass(frozen=True)

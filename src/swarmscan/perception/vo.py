@@ -47,6 +47,10 @@ class VOConfig:
     """Fewer essential-matrix inliers than this: the relative pose is not trusted."""
     distance_thresh: float = 1000.0
     """recoverPose's depth limit in baselines (OpenCV 5 drops points beyond 50 by default)."""
+    refine_on_birth: bool = False
+    """Refine every track, each frame, against the image it was born in (:meth:`KltTracker.refine`): the
+    frame-to-frame errors stop adding up along the track. The images that tracks were born in are kept while
+    any of their tracks lives."""
 
     def __post_init__(self) -> None:
         if self.lost_tracks >= self.min_tracks:
@@ -110,6 +114,12 @@ class TrackSet:
         self.kf_px = np.zeros((0, 2), np.float32)
         self.landmark = np.zeros(0, np.int64)
         """Landmark id of each track, -1 if none (the localizer fills this in)."""
+        self.birth_key = np.zeros(0, np.int64)
+        """Key of the image each track was born in (the VO's keyframe count then; -1: none kept)."""
+        self.birth_px = np.zeros((0, 2), np.float32)
+        """Each track's pixel in the image it was born in."""
+        self.current_key = -1
+        """The key new tracks are born with: the keyframe they are added on (the VO sets it)."""
         self._next_id = 0
 
     def __len__(self) -> int:
@@ -118,6 +128,7 @@ class TrackSet:
     def keep(self, mask: np.ndarray) -> None:
         self.ids, self.px, self.kf_px, self.landmark = (self.ids[mask], self.px[mask], self.kf_px[mask],
                                                         self.landmark[mask])
+        self.birth_key, self.birth_px = self.birth_key[mask], self.birth_px[mask]
 
     def add(self, px: np.ndarray, landmark: np.ndarray | None = None) -> np.ndarray:
         m = len(px)
@@ -128,6 +139,8 @@ class TrackSet:
         self.kf_px = np.vstack([self.kf_px, np.full((m, 2), np.nan, np.float32)])
         lm = np.full(m, -1, np.int64) if landmark is None else np.asarray(landmark, np.int64)
         self.landmark = np.concatenate([self.landmark, lm])
+        self.birth_key = np.concatenate([self.birth_key, np.full(m, self.current_key, np.int64)])
+        self.birth_px = np.vstack([self.birth_px, np.asarray(px, np.float32).reshape(-1, 2)])
         return new_ids
 
 
@@ -162,6 +175,10 @@ class VisualOdometry:
         self._kf_count = 0
         self.n_keyframes = 0
         self.n_lost = 0
+        self._birth_gray: dict[int, np.ndarray] = {}
+        """The images live tracks were born in, by key (``TrackSet.birth_key``)."""
+        self.n_refine_dropped = 0
+        """Tracks the refinement on their first image found to have slipped (mistracks), dropped."""
 
     def _replenish(self, gray: np.ndarray) -> None:
         c = self.config
@@ -171,11 +188,32 @@ class VisualOdometry:
             self.tracks.add(new)
 
     def _make_keyframe(self, gray: np.ndarray) -> None:
+        self.tracks.current_key = self.n_keyframes + 1  # tracks born from here on: on this image
+        if self.config.refine_on_birth:
+            self._birth_gray[self.tracks.current_key] = gray
         self._replenish(gray)
         self.tracks.kf_px = self.tracks.px.copy()
         self.kf_gray = gray
         self._kf_count = len(self.tracks)
         self.n_keyframes += 1
+
+    def _refine_on_birth(self, gray: np.ndarray) -> None:
+        """Each track refined against its first image; tracks that slipped die; images no track needs are let go."""
+        tr = self.tracks
+        keep = np.ones(len(tr), bool)
+        for key in np.unique(tr.birth_key):
+            ref = self._birth_gray.get(int(key))
+            if ref is None:
+                continue
+            sel = np.flatnonzero(tr.birth_key == key)
+            px, ok = self.tracker.refine(ref, gray, tr.birth_px[sel], tr.px[sel])
+            tr.px[sel] = px
+            keep[sel[~ok]] = False
+        self.n_refine_dropped += int(np.count_nonzero(~keep))
+        tr.keep(keep)
+        alive = set(np.unique(tr.birth_key).tolist()) | {tr.current_key}
+        for key in [k for k in self._birth_gray if k not in alive]:
+            del self._birth_gray[key]
 
     def process(self, image: np.ndarray, guess_px_fn=None) -> VOStep:
         """Track one frame (RGB or grey). ``guess_px_fn(px) -> px`` may predict track positions (rotation)."""
@@ -189,6 +227,8 @@ class VisualOdometry:
         px, ok = self.tracker.track(self.prev_gray, gray, self.tracks.px, guess)
         self.tracks.px = px.astype(np.float32)
         self.tracks.keep(ok)
+        if c.refine_on_birth:
+            self._refine_on_birth(gray)
         self.prev_gray = gray
         if len(self.tracks) < c.lost_tracks:
             logger.warning("VO lost: %d tracks left; restarting from fresh corners", len(self.tracks))
