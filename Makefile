@@ -41,7 +41,8 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 # benches that work on a flight or a recording you name (see each one's docstring): not run by `make bench`
-BENCH_ON_INPUT := bench/bench_after_flight.py bench/bench_consensus_offsets.py bench/bench_error_by_segment.py \
+BENCH_ON_INPUT := bench/bench_after_flight.py bench/bench_consensus_offsets.py bench/bench_corrections.py \
+	bench/bench_error_by_segment.py \
 	bench/bench_localizer_replay.py
 # benches that fly many flights into a folder you name (hours): not run by `make bench` either
 BENCH_LONG := bench/bench_seeds.py
