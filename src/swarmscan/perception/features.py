@@ -140,9 +140,11 @@ class KltTracker:
 
         Why: frame-to-frame tracking takes each frame's patch as the next one's template, so its sub-pixel errors
         add up along a track (a random walk, and on fine gravel the odd slip by a grain). The same search started
-        at the frame-to-frame position but with the track's first patch as the template does not accumulate. On a
-        recorded flight's frames (seed 7, the paper's textures), against the truth: the facade's tracks after 24
-        frames 0.20 -> 0.12 px median, 3.2 -> 0.5 px p90; the roof's gravel after 10 frames 0.45 -> 0.18 px."""
+        at the frame-to-frame position but with the track's first patch as the template does not accumulate.
+        ``bench/bench_tracking.py`` (the paper's front facade, rendered): after 20 frames the tracks' error p90 0.71
+        -> 0.35 px, over 2 px 5.7 -> 1.6 %. On a flight's recorded frames (seed 7, one-off against the truth): the
+        facade's after 24 frames 0.20 -> 0.12 px median, 3.2 -> 0.5 px p90; the roof's gravel after 10 frames
+        0.45 -> 0.18 px median."""
         c = self.config
         if len(px) == 0:
             return np.zeros((0, 2), np.float32), np.zeros(0, bool)
