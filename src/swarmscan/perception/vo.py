@@ -50,7 +50,9 @@ class VOConfig:
     refine_on_birth: bool = False
     """Refine every track, each frame, against the image it was born in (:meth:`KltTracker.refine`): the
     frame-to-frame errors stop adding up along the track. The images that tracks were born in are kept while
-    any of their tracks lives."""
+    any of their tracks lives. Off: better tracks (p90 after 20 frames 0.71 -> 0.35 px, ``bench/bench_tracking.py``)
+    and landmarks, but twelve ``paper-targets`` seeds flown with it 0.291 -> 0.295 m (+0.004 +- 0.015, lower on
+    six; docs/localization.md)."""
 
     def __post_init__(self) -> None:
         if self.lost_tracks >= self.min_tracks:
