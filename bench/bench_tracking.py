@@ -11,8 +11,9 @@ simulator's camera effects (exposure, vignetting, sensor noise); runs the VO fro
 ``vo.refine_on_birth`` (each track refined on the image it was born in); every ``--every`` frames it takes the
 VO's live tracks born on that frame, finds each corner's true 3D point from the rendered depth, and after each of
 ``--frames`` frames compares the track's pixel with that point projected by the true pose. Prints, per surface
-and variant, the share of tracks still alive and their error (median, p90, share over 2 px). The truth is used
-only to render and to score.
+and variant, the share of tracks still alive and their error (median, p90, share over 2 px), and the VO
+front-end's frames per second on one core (noisy on a shared machine: compare the two variants of one run). The
+truth is used only to render and to score.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -41,8 +43,9 @@ def _fail(msg: str) -> None:
 
 
 def track_errors(seq, effects_config, effects_seed: int, refine: bool, horizons: list[int],
-                 every: int) -> dict[int, tuple]:
-    """For each horizon: (alive share, errors (M,) px) of the tracks born on every ``every``-th frame."""
+                 every: int) -> tuple[dict[int, tuple], float]:
+    """For each horizon: (alive share, errors (M,) px) of the tracks born on every ``every``-th frame; and the VO
+    front-end's frames per second on one core."""
     from swarmscan.sim.camera_model import CameraEffects
 
     K = seq.intrinsics
@@ -51,9 +54,12 @@ def track_errors(seq, effects_config, effects_seed: int, refine: bool, horizons:
     vo = VisualOdometry(K, VOConfig(refine_on_birth=refine))
     starts: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # frame -> (track ids, true 3D points)
     out: dict[int, list] = {h: [0, 0, []] for h in horizons}
+    busy_s = 0.0
     for k, img in enumerate(images):
         before = set(vo.tracks.ids.tolist())
+        t0 = time.perf_counter()
         vo.process(img)
+        busy_s += time.perf_counter() - t0
         tr = vo.tracks
         if k % every == 0 and k + max(horizons) < len(images):
             born = np.array([i not in before for i in tr.ids.tolist()], bool)
@@ -74,7 +80,7 @@ def track_errors(seq, effects_config, effects_seed: int, refine: bool, horizons:
             out[h][0] += int(alive.sum())
             out[h][1] += len(ids)
             out[h][2].extend(np.linalg.norm(tracked - uv, axis=1).tolist())
-    return {h: (a / max(n, 1), np.array(e)) for h, (a, n, e) in out.items()}
+    return {h: (a / max(n, 1), np.array(e)) for h, (a, n, e) in out.items()}, len(images) / max(busy_s, 1e-9)
 
 
 def main() -> None:
@@ -124,13 +130,15 @@ def main() -> None:
                                 telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=args.seed,
                                 keep_depth=True)
             for refine in (False, True):
-                res = track_errors(seq, effects_config, args.seed + 1, refine, horizons, args.every)
+                res, fps = track_errors(seq, effects_config, args.seed + 1, refine, horizons, args.every)
                 for h in horizons:
                     alive, e = res[h]
                     if not len(e):
                         continue
                     print(f"{name:8s} {'refined on birth' if refine else 'frame to frame':16s} {h:6d} {alive:6.0%} "
                           f"{np.median(e):9.2f} {np.percentile(e, 90):7.2f} {np.mean(e > 2):7.1%}", flush=True)
+                print(f"{name:8s} {'refined on birth' if refine else 'frame to frame':16s} VO front-end {fps:.0f} "
+                      "frames/s on one core", flush=True)
     finally:
         renderer.close()
 

@@ -146,14 +146,13 @@ class KltTracker:
         facade's after 24 frames 0.20 -> 0.12 px median, 3.2 -> 0.5 px p90; the roof's gravel after 10 frames
         0.45 -> 0.18 px median."""
         c = self.config
+        px = np.asarray(px, np.float32).reshape(-1, 2)
         if len(px) == 0:
             return np.zeros((0, 2), np.float32), np.zeros(0, bool)
         p0 = np.ascontiguousarray(ref_px, np.float32).reshape(-1, 1, 2)
-        p1 = np.ascontiguousarray(px, np.float32).reshape(-1, 1, 2).copy()
-        r, st, _ = cv2.calcOpticalFlowPyrLK(ref_gray, gray, p0, p1, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-                                            winSize=self._params["winSize"], maxLevel=c.refine_levels,
-                                            criteria=self._params["criteria"])
+        r, st, _ = cv2.calcOpticalFlowPyrLK(ref_gray, gray, p0, px.reshape(-1, 1, 2).copy(),
+                                            flags=cv2.OPTFLOW_USE_INITIAL_FLOW, winSize=self._params["winSize"],
+                                            maxLevel=c.refine_levels, criteria=self._params["criteria"])
         r = r.reshape(-1, 2)
-        ok = (st.ravel() == 1) & (np.linalg.norm(r - np.asarray(px, np.float32).reshape(-1, 2), axis=1)
-                                  < c.refine_max_px)
-        return np.where(ok[:, None], r, np.asarray(px, np.float32).reshape(-1, 2)), ok
+        ok = (st.ravel() == 1) & (np.linalg.norm(r - px, axis=1) < c.refine_max_px)
+        return np.where(ok[:, None], r, px), ok
