@@ -216,8 +216,7 @@ def _upgraded(loc: DroneLocalizer) -> DroneLocalizer:
         setattr(loc, k, getattr(fresh, k))
     for name, part in vars(fresh).items():  # the parts' own new attributes (e.g. a new counter of an observer)
         old = getattr(loc, name, None)
-        if type(old) is type(part) and hasattr(part, "__dict__") and not isinstance(part, np.ndarray) \
-                and name != "landmarks":
+        if type(old) is type(part) and hasattr(part, "__dict__") and name != "landmarks":
             for k in vars(part):
                 if k not in vars(old):
                     setattr(old, k, getattr(part, k))

@@ -66,16 +66,14 @@ def track_errors(seq, effects_config, effects_seed: int, refine: bool, horizons:
             px = tr.px[born].astype(float)
             depth = seq.depth_true[k][np.round(px[:, 1]).astype(int), np.round(px[:, 0]).astype(int)]
             finite = np.isfinite(depth) & (depth > 0)
-            rays = np.stack([(px[:, 0] - K.cx) / K.fx, (px[:, 1] - K.cy) / K.fy, np.ones(len(px))], 1)
-            starts[k] = (tr.ids[born][finite], seq.T_world_cam_true[k].apply(rays[finite] * depth[finite, None]))
+            starts[k] = (tr.ids[born][finite], seq.T_world_cam_true[k].apply(K.unproject(px[finite], depth[finite])))
         at = {int(i): j for j, i in enumerate(tr.ids)}
         for k0, (ids, X) in starts.items():
             h = k - k0
             if h not in out:
                 continue
             alive = np.array([int(i) in at for i in ids], bool)
-            p_cam = seq.T_world_cam_true[k].inverse().apply(X[alive])
-            uv = np.stack([K.fx * p_cam[:, 0] / p_cam[:, 2] + K.cx, K.fy * p_cam[:, 1] / p_cam[:, 2] + K.cy], 1)
+            uv, _ = K.project(seq.T_world_cam_true[k].inverse().apply(X[alive]))
             tracked = tr.px[[at[int(i)] for i in ids[alive]]]
             out[h][0] += int(alive.sum())
             out[h][1] += len(ids)

@@ -47,13 +47,11 @@ def test_tracks_refined_on_their_first_image_do_not_drift(snake_sequence):
         vo.process(seq.frames[a].image_rgb)
         ids0, px0 = vo.tracks.ids.copy(), vo.tracks.px.astype(float)
         depth = seq.depth_true[a][np.round(px0[:, 1]).astype(int), np.round(px0[:, 0]).astype(int)]
-        X_cam = np.stack([(px0[:, 0] - K.cx) / K.fx, (px0[:, 1] - K.cy) / K.fy, np.ones(len(px0))], 1) * depth[:, None]
-        X = seq.T_world_cam_true[a].apply(X_cam)
+        X = seq.T_world_cam_true[a].apply(K.unproject(px0, depth))
         for k in range(a + 1, a + n + 1):
             vo.process(seq.frames[k].image_rgb)
         alive = np.isin(ids0, vo.tracks.ids)
-        p_cam = seq.T_world_cam_true[a + n].inverse().apply(X[alive])
-        uv = np.stack([K.fx * p_cam[:, 0] / p_cam[:, 2] + K.cx, K.fy * p_cam[:, 1] / p_cam[:, 2] + K.cy], 1)
+        uv, _ = K.project(seq.T_world_cam_true[a + n].inverse().apply(X[alive]))
         at = {int(i): j for j, i in enumerate(vo.tracks.ids)}
         tracked = vo.tracks.px[[at[int(i)] for i in ids0[alive]]]
         return np.linalg.norm(tracked - uv, axis=1)
