@@ -447,3 +447,34 @@ def test_a_run_of_refused_pnp_positions_is_counted_and_timed_for_the_metrics():
     loc._fuse_pnp(loc.R_world_cam, p0 + np.array([2.0, 0.0, 0.0]), 0.03)
     h = loc.health()
     assert h["pnp_refused"] == 5 and h["longest_pnp_refusal_s"] == pytest.approx(0.6)
+
+
+def test_a_piece_of_map_refused_for_long_is_let_go_and_a_new_one_built_on_the_filter(snake_sequence):
+    """The tracked landmarks moved 1 m (a piece of map gone wrong, as over the roof): the filter refuses PnP on
+    them every frame. By default the piece goes on being extended in its own frame and stays refused; with
+    ``drop_refused_map_after_s`` the tracks let go of it after that long, the next keyframe builds a new piece on
+    the filter's pose, and PnP on that piece is taken again."""
+    import dataclasses
+    import pickle
+
+    loc, inputs = _localizer_after(snake_sequence, 40)
+    loc.landmarks.xyz[:loc.landmarks.n] += np.array([1.0, 0.0, 0.0])
+    runs = {}
+    for limit in (0.0, 2.0):
+        copy = pickle.loads(pickle.dumps(loc))
+        copy.config = dataclasses.replace(copy.config, drop_refused_map_after_s=limit)
+        refused, err = [], []
+        for (f, tm), T in zip(inputs[40:110], snake_sequence.T_world_cam_true[40:110], strict=True):
+            n = copy.n_pnp_refused
+            est = copy.update(f, tm)
+            refused.append(copy.n_pnp_refused > n)
+            err.append(float(np.linalg.norm(est.T_world_cam.t - T.t)))
+        runs[limit] = (copy, np.array(refused), np.array(err))
+    off, on = runs[0.0], runs[2.0]
+    assert off[0].n_maps_dropped == 0 and on[0].n_maps_dropped >= 1
+    print(f"refused frames of the last 7 s: kept {off[1][35:].sum()}, let go {on[1][35:].sum()}; "
+          f"max error {off[2].max():.2f} / {on[2].max():.2f} m")
+    assert off[1][35:].mean() > 0.8  # the moved piece, extended in its own frame, is refused to the end
+    assert on[1][35:].mean() < 0.2  # the new piece, on the filter, is taken
+    assert on[2].max() < 0.5
+    assert on[0].health()["maps_dropped"] == on[0].n_maps_dropped

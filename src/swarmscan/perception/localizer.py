@@ -72,6 +72,12 @@ class LocalizerConfig:
     """PnP RANSAC inlier threshold, pixels."""
     pnp_position_std_m: float = 0.02
     """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
+    drop_refused_map_after_s: float = 0.0
+    """After the filter has refused PnP on the tracked landmarks for this long without a break, seconds, the
+    tracks let go of those landmarks (0: never): the next keyframe triangulates a new piece of map from the
+    filter's pose instead of going on extending the refused piece in its own frame, which PnP keeps placing the
+    camera on. Over the roof such a piece drifted metres from the truth (seed 7's d2: 6 m in y at 470 s) while
+    the filter, on the flow, stayed within 0.1 m, and was refused for 277 s at a stretch."""
     relearn_new_map_scale: bool = True
     """When PnP resumes on a new piece of map (below), its scale is learnt afresh
     (``FlowScaleConfig.new_map_prior_std``); else the old map's scale uncertainty carries on."""
@@ -342,6 +348,8 @@ class DroneLocalizer:
         self.longest_pnp_refusal_s = 0.0
         """The longest run of consecutive frames whose PnP position was refused, seconds (first to last)."""
         self._pnp_refused_since_s: float | None = None
+        self.n_maps_dropped = 0
+        """Times the tracks let go of a refused piece of map (``LocalizerConfig.drop_refused_map_after_s``)."""
         self._last_flow_window_s: float | None = None
         """When the flow/map filter last took a flow window (the climbs' link to the flow's scale ages from it)."""
         self._p_prev: np.ndarray | None = None
@@ -688,6 +696,18 @@ class DroneLocalizer:
         logger.debug("t=%.1f: PnP position refused, %s m from the filter's (its std %s m)", t_s,
                      np.round(c_world - self.kf.position, 3), np.round(np.sqrt(np.diag(self.kf.position_cov)), 3))
         return c_world
+
+    def _refused_too_long(self, t_s: float) -> bool:
+        """True once PnP has been refused ``drop_refused_map_after_s`` without a break (the refusal then starts
+        counting again)."""
+        limit = self.config.drop_refused_map_after_s
+        if limit <= 0 or self._pnp_refused_since_s is None or t_s - self._pnp_refused_since_s < limit:
+            return False
+        logger.debug("t=%.1f: PnP refused for %.1f s: the tracks let go of that piece of map", t_s,
+                     t_s - self._pnp_refused_since_s)
+        self._pnp_refused_since_s = None
+        self.n_maps_dropped += 1
+        return True
 
     def _fuse_anchor(self, c_world: np.ndarray) -> np.ndarray | None:
         """Fuse a camera centre from re-found older landmarks (an anchor); returns how far it moved the filter's
@@ -1053,6 +1073,9 @@ class DroneLocalizer:
                 tracks.keep(~bad)
                 if step.prev_kf_px is not None:
                     step.prev_kf_px = step.prev_kf_px[~bad]
+                if self._refused_too_long(frame.t_s):
+                    tracks.landmark[:] = -1
+                    T_vis, status, n_inl = None, "vo", 0
         if status != "map":
             self.R_world_cam = R_pred if not first else self.R_world_cam
         if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None:
@@ -1200,6 +1223,7 @@ class DroneLocalizer:
             "filter_observations_refused": int(self.kf.n_rejected),
             "anchors_fused": int(self.n_anchors),
             "anchors_refused": int(self.n_anchors_refused),
+            "maps_dropped": int(self.n_maps_dropped),
             "pnp_refused": int(self.n_pnp_refused),
             "longest_pnp_refusal_s": round(float(self.longest_pnp_refusal_s), 1),
             "wall_fixes": int(h.n_wall_fixes) if h is not None else 0,
