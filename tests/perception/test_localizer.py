@@ -478,3 +478,42 @@ def test_a_piece_of_map_refused_for_long_is_let_go_and_a_new_one_built_on_the_fi
     assert on[1][35:].mean() < 0.2  # the new piece, on the filter, is taken
     assert on[2].max() < 0.5
     assert on[0].health()["maps_dropped"] == on[0].n_maps_dropped
+
+
+@pytest.fixture(scope="module")
+def roof_sequence(small_world):
+    """Two 10 m rows over the small building's roof, 4 m above it, the camera straight down, 1 m/s."""
+    from seqgen import TelemetryNoise, make_sequence
+
+    scn, world, renderer = small_world
+    top = scn.world_config().size_m[2]
+    wp = np.array([(1.0, 2.5, top + 4.0), (11.0, 2.5, top + 4.0), (11.0, 5.5, top + 4.0), (1.0, 5.5, top + 4.0)])
+    return make_sequence(renderer, scn.camera, wp, np.pi / 2, -np.pi / 2, speed_mps=1.0, fps=scn.frame_rate_hz,
+                         telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=5)
+
+
+def test_pnp_left_out_while_looking_down_flies_the_roof_on_the_flow(roof_sequence):
+    """With ``pnp_off_within_nadir_deg`` the tracked landmarks' PnP is never fused while the camera looks down
+    (the filter on the flow, the barometer and the heading), the map still built from the filter's poses.
+    Rendered: MAE 0.125 m on the map, 0.227 m on the flow (max 0.21 / 0.37 m)."""
+    from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+
+    seq = roof_sequence
+    runs = {}
+    for deg in (0.0, 20.0):
+        loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0], LocalizerConfig(pnp_off_within_nadir_deg=deg))
+        ests = [loc.update(f, tm) for f, tm in zip(seq.frames, seq.telemetry, strict=True)]
+        err = np.array([np.linalg.norm(e.T_world_cam.t - T.t) for e, T in zip(ests, seq.T_world_cam_true,
+                                                                              strict=True)])
+        runs[deg] = (loc, ests, err)
+        print(f"pnp_off_within_nadir_deg={deg}: MAE {err.mean():.3f} m, max {err.max():.3f} m, landmarks "
+              f"{loc.landmarks.n}, PnP refused {loc.n_pnp_refused}")
+    on_map = sum(e.status == "map" and not e.is_keyframe for e in runs[0.0][1])
+    assert on_map > 0.5 * len(seq.frames)  # by default the roof is flown on its map
+    loc, ests, err = runs[20.0]
+    assert not any(e.status == "map" and not e.is_keyframe for e in ests)  # only a keyframe's anchor, if any
+    assert loc.n_pnp_refused == 0 and loc.landmarks.n > 0
+    assert err.max() < 0.5  # 25 m on the flow from the true start, its scale not learnt yet
+    # where the roof's map is good, as on this short clean stretch, PnP on it is the better: the option is for the
+    # flights' roofs, whose maps are not
+    assert runs[0.0][2].mean() < err.mean()

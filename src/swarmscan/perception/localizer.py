@@ -72,6 +72,10 @@ class LocalizerConfig:
     """PnP RANSAC inlier threshold, pixels."""
     pnp_position_std_m: float = 0.02
     """Standard deviation assigned to one PnP camera position, metres (the map's own error dominates)."""
+    pnp_off_within_nadir_deg: float = 0.0
+    """While the optical axis is within this of straight down, degrees, PnP on the tracked landmarks is not used
+    at all (0: always used): the filter flies on the flow, the barometer and the heading fixes, and the map goes
+    on being built from its poses. Over the roof the map's PnP is mostly refused anyway."""
     drop_refused_map_after_s: float = 0.0
     """After the filter has refused PnP on the tracked landmarks for this long without a break, seconds, the
     tracks let go of those landmarks (0: never): the next keyframe triangulates a new piece of map from the
@@ -1050,7 +1054,9 @@ class DroneLocalizer:
         T_vis: Pose | None = None  # the purely visual pose (PnP), used to triangulate: it keeps the map's scale
         # 1. PnP on the tracked landmarks
         has_lm = tracks.landmark >= 0
-        if np.count_nonzero(has_lm) >= c.pnp_min_points:
+        looking_down = c.pnp_off_within_nadir_deg > 0 and \
+            -R_pred[2, 2] >= np.cos(np.radians(c.pnp_off_within_nadir_deg))
+        if np.count_nonzero(has_lm) >= c.pnp_min_points and not looking_down:
             sel = np.flatnonzero(has_lm)
             ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[tracks.landmark[sel]], tracks.px[sel], R_pred,
                                            self.kf.position)
