@@ -75,7 +75,9 @@ class LocalizerConfig:
     pnp_off_within_nadir_deg: float = 0.0
     """While the optical axis is within this of straight down, degrees, PnP on the tracked landmarks is not used
     at all (0: always used): the filter flies on the flow, the barometer and the heading fixes, and the map goes
-    on being built from its poses. Over the roof the map's PnP is mostly refused anyway."""
+    on being built from its poses. Over the roof the map's PnP is mostly refused anyway. Off: with 20 degrees six
+    ``paper-targets`` seeds flew 0.281 -> 0.323 m (+0.042 +- 0.020, lower on one): the roof no better (0.267 ->
+    0.283 m, its z worse), the back facade, entered from it, 0.325 -> 0.449 m (docs/localization.md)."""
     drop_refused_map_after_s: float = 0.0
     """After the filter has refused PnP on the tracked landmarks for this long without a break, seconds, the
     tracks let go of those landmarks (0: never): the next keyframe triangulates a new piece of map from the
