@@ -51,6 +51,11 @@ def camera_yaw_rad(R_world_cam: np.ndarray) -> float:
     return float(np.arctan2(x[0], -x[1]))
 
 
+def looks_down_within(R_world_cam: np.ndarray, max_tilt_deg: float) -> bool:
+    """The optical axis (the camera's z) is within ``max_tilt_deg`` of straight down."""
+    return bool(-np.asarray(R_world_cam)[2, 2] >= np.cos(np.radians(max_tilt_deg)))
+
+
 def yaw_pitch_roll_from_R_world_cam(R: np.ndarray) -> tuple[float, float, float]:
     """Inverse of :func:`R_world_cam_from_yaw_pitch` (away from the nadir singularity for yaw)."""
     z = R[:, 2]

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmscan.errors import ConfigError
-from swarmscan.geometry import wrap_angle
+from swarmscan.geometry import looks_down_within, wrap_angle
 
 logger = logging.getLogger(__name__)
 
@@ -246,7 +246,7 @@ def nadir_line_heading_error(gray: np.ndarray, R_world_cam: np.ndarray, config: 
 
     c = config
     R = np.asarray(R_world_cam, float)
-    if -R[2, 2] < math.cos(math.radians(c.line_max_tilt_deg)):
+    if not looks_down_within(R, c.line_max_tilt_deg):
         return None
     try:  # a detector per call: one object shared by the drones' localizer threads corrupts its state
         segs = cv2.createLineSegmentDetector().detect(np.ascontiguousarray(gray))[0]

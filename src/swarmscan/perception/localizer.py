@@ -30,7 +30,15 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError, InputDataError
-from swarmscan.geometry import CameraIntrinsics, Pose, R_world_cam_from_yaw_pitch, Rz, camera_yaw_rad, wrap_angle
+from swarmscan.geometry import (
+    CameraIntrinsics,
+    Pose,
+    R_world_cam_from_yaw_pitch,
+    Rz,
+    camera_yaw_rad,
+    looks_down_within,
+    wrap_angle,
+)
 from swarmscan.perception.features import to_gray
 from swarmscan.perception.flow_scale import FlowMapScaleFilter, FlowScaleConfig
 from swarmscan.perception.heading import HeadingConfig, YawBiasFilter, nadir_line_heading_error, wall_heading_error
@@ -610,7 +618,7 @@ class DroneLocalizer:
         c = self.config
         if c.anchor_yaw_std_deg <= 0 or self.heading is None or self._last_att is None:
             return
-        looking_down = -R_pnp[2, 2] >= np.cos(np.radians(c.anchor_yaw_max_tilt_deg))  # as the line fixes test it
+        looking_down = looks_down_within(R_pnp, c.anchor_yaw_max_tilt_deg)  # as the line fixes test it
         yaw = _level_camera_yaw(R_pnp)
         if not looking_down or yaw is None:
             return
@@ -1059,8 +1067,7 @@ class DroneLocalizer:
         T_vis: Pose | None = None  # the purely visual pose (PnP), used to triangulate: it keeps the map's scale
         # 1. PnP on the tracked landmarks
         has_lm = tracks.landmark >= 0
-        looking_down = c.pnp_off_within_nadir_deg > 0 and \
-            -R_pred[2, 2] >= np.cos(np.radians(c.pnp_off_within_nadir_deg))
+        looking_down = c.pnp_off_within_nadir_deg > 0 and looks_down_within(R_pred, c.pnp_off_within_nadir_deg)
         if np.count_nonzero(has_lm) >= c.pnp_min_points and not looking_down:
             sel = np.flatnonzero(has_lm)
             ok, R_wc, c_w, inl = self._pnp(self.landmarks.xyz[tracks.landmark[sel]], tracks.px[sel], R_pred,
