@@ -3,13 +3,13 @@
 from swarmscan.geometry.box import Box3
 from swarmscan.geometry.camera import CameraIntrinsics
 from swarmscan.geometry.se3 import (
-                                    Pose,
-                                    R_world_cam_from_yaw_pitch,
-                                    Rz,
-                                    camera_yaw_rad,
-                                    look_at,
-                                    looks_down_within,
-                                    wrap_angle,
+    Pose,
+    R_world_cam_from_yaw_pitch,
+    Rz,
+    camera_yaw_rad,
+    look_at,
+    looks_down_within,
+    wrap_angle,
 )
 from swarmscan.geometry.similarity import Sim3, umeyama
 

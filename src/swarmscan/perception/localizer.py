@@ -93,8 +93,8 @@ class LocalizerConfig:
     camera on. Over the roof such a piece drifted metres from the truth (seed 7's d2: 6 m in y at 470 s) while
     the filter, on the flow, stayed within 0.1 m, and was refused for 277 s at a stretch. Off: with 5 s, six
     ``paper-targets`` seeds flew 0.281 -> 0.307 m (+0.026 +- 0.015, lower on one; the refusals per drone 1412 ->
-    223 frames, the roof 0.267 -> 0.304 m): a new piece built on the filter's poses is no better a guide over
-    the roof than the flow it came from (docs/localization.md)."""
+    223 frames from metrics.json, the roof 0.267 -> 0.304 m): a new piece built on the filter's poses is no
+    better a guide over the roof than the flow it came from (docs/localization.md)."""
     relearn_new_map_scale: bool = True
     """When PnP resumes on a new piece of map (below), its scale is learnt afresh
     (``FlowScaleConfig.new_map_prior_std``); else the old map's scale uncertainty carries on."""
