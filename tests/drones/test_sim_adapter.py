@@ -82,7 +82,8 @@ def test_messages_carry_no_true_pose():
     frame, tel = got["frame"], got["tel"]
     assert type(frame) is CameraFrame and all(type(t) is Telemetry for t in tel) and tel
     allowed_frame = {"drone_id", "seq", "t_s", "image_rgb", "intrinsics", "gimbal_pitch_rad"}
-    allowed_tel = {"drone_id", "t_s", "attitude_rpy_rad", "height_m", "velocity_flu_mps", "battery_frac"}
+    allowed_tel = {"drone_id", "t_s", "attitude_rpy_rad", "height_m", "velocity_flu_mps", "battery_frac",
+                   "range_down_m"}
     assert {x.name for x in dataclasses.fields(frame)} == allowed_frame
     assert {x.name for x in dataclasses.fields(tel[0])} == allowed_tel
     # the telemetry is noisy: the reported height is not the true height

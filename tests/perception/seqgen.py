@@ -33,9 +33,13 @@ class TelemetryNoise:
     """IMU yaw drift rate, degrees/s."""
     attitude_noise_deg: float = 0.3
     """White noise on each reported attitude angle, degrees."""
+    range_noise_m: float = 0.02
+    """White noise of the downward rangefinder (when the sequence has one), metres, plus 1 % of the range."""
+    range_offset_m: float = 0.02
+    """Its constant offset, metres."""
 
 
-NOISELESS = TelemetryNoise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NOISELESS = TelemetryNoise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -79,11 +83,13 @@ def smooth_path(waypoints: np.ndarray, speed_mps: float, t_s: np.ndarray, smooth
 def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray, yaw_rad: float, pitch_rad: float,
                   speed_mps: float = 1.0, fps: float = 10.0, telemetry_hz: float = 20.0,
                   noise: TelemetryNoise | None = None, seed: int = 0, drone_id: str = "d0",
-                  yaw_wobble_rad: float = np.radians(1.0)):
+                  yaw_wobble_rad: float = np.radians(1.0), range_rays=None, range_max_m: float = 10.0):
     """Yield (CameraFrame, telemetry since the last frame, true T_world_cam, true depth) along the path.
 
     The camera flies ``waypoints`` (N, 3) at constant speed with a slowly wobbling heading; one frame is rendered
-    at a time, so long paths need no memory for all their images.
+    at a time, so long paths need no memory for all their images. ``range_rays`` (a
+    :class:`swarmscan.sim.rangefinder.SceneRays`) gives the drone a downward rangefinder (the body level: the
+    scripted attitude has no roll or pitch); None: its range is NaN.
     """
     noise = TelemetryNoise() if noise is None else noise
     rng = np.random.default_rng(seed)
@@ -99,6 +105,8 @@ def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
     vel = np.gradient(pos, t_all, axis=0)
     scale = 1.0 + noise.flow_scale_error * (1.0 if rng.random() < 0.5 else -1.0)
     drift_phase = rng.uniform(0, 2 * np.pi)
+    range_rng = np.random.default_rng([seed, 1])  # its own stream: the other telemetry stays as it was
+    range_offset = noise.range_offset_m * range_rng.standard_normal()
     pending: list[Telemetry] = []
     i_tm = 0
     for k, t in enumerate(t_fr):
@@ -115,7 +123,12 @@ def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
             att += np.radians(noise.attitude_noise_deg) * rng.standard_normal(3)
             h = pos[j, 2] + noise.height_noise_m * rng.standard_normal() \
                 + noise.height_drift_m * np.sin(2 * np.pi * tt / 60.0 + drift_phase)
-            pending.append(Telemetry(drone_id, float(tt), att, float(h), v_meas, 1.0))
+            rng_m = float("nan")
+            if range_rays is not None:
+                true_m = range_rays.first_hit_m(pos[j], np.array([0.0, 0.0, -1.0]))
+                if 0.1 <= true_m <= range_max_m:
+                    rng_m = true_m + range_offset + (noise.range_noise_m + 0.01 * true_m) * range_rng.standard_normal()
+            pending.append(Telemetry(drone_id, float(tt), att, float(h), v_meas, 1.0, rng_m))
             i_tm += 1
         j = int(np.searchsorted(t_all, t - 1e-9))
         T = Pose.from_yaw_pitch(pos[j], float(yaw[j]), float(pitch[j]))
@@ -127,11 +140,11 @@ def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
 def make_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray, yaw_rad: float, pitch_rad: float,
                   speed_mps: float = 1.0, fps: float = 10.0, telemetry_hz: float = 20.0,
                   noise: TelemetryNoise | None = None, seed: int = 0, drone_id: str = "d0",
-                  keep_depth: bool = False, yaw_wobble_rad: float = np.radians(1.0)) -> Sequence:
+                  keep_depth: bool = False, yaw_wobble_rad: float = np.radians(1.0), range_rays=None) -> Sequence:
     """The whole rendered sequence in memory (see :func:`iter_sequence`)."""
     frames, tms, truths, depths = [], [], [], []
     for f, tm, T, d in iter_sequence(renderer, intrinsics, waypoints, yaw_rad, pitch_rad, speed_mps, fps,
-                                     telemetry_hz, noise, seed, drone_id, yaw_wobble_rad):
+                                     telemetry_hz, noise, seed, drone_id, yaw_wobble_rad, range_rays):
         frames.append(f)
         tms.append(tm)
         truths.append(T)

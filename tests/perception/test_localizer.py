@@ -4,6 +4,7 @@ import trimesh
 from baselines import VOOnly
 
 from swarmscan.errors import InputDataError
+from swarmscan.sim.rangefinder import SceneRays
 
 
 def _errors(estimates, seq):
@@ -489,7 +490,8 @@ def roof_sequence(small_world):
     top = scn.world_config().size_m[2]
     wp = np.array([(1.0, 2.5, top + 4.0), (11.0, 2.5, top + 4.0), (11.0, 5.5, top + 4.0), (1.0, 5.5, top + 4.0)])
     return make_sequence(renderer, scn.camera, wp, np.pi / 2, -np.pi / 2, speed_mps=1.0, fps=scn.frame_rate_hz,
-                         telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=5)
+                         telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(), seed=5,
+                         range_rays=SceneRays(world))
 
 
 def test_pnp_left_out_while_looking_down_flies_the_roof_on_the_flow(roof_sequence):
@@ -517,3 +519,65 @@ def test_pnp_left_out_while_looking_down_flies_the_roof_on_the_flow(roof_sequenc
     # where the roof's map is good, as on this short clean stretch, PnP on it is the better: the option is for the
     # flights' roofs, whose maps are not
     assert runs[0.0][2].mean() < err.mean()
+
+
+def test_the_rangefinder_over_the_roof_gives_the_roof_map_its_scale(roof_sequence):
+    """Looking down on the roof, the rangefinder's height over the map's below the camera is the scale of the map
+    in view: the roof's map, whose scale came from a flow 3 % off, is brought to the rangefinder's (its offset
+    2 cm in 4 m)."""
+    from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+    from swarmscan.perception.range_scale import RangeScaleConfig
+
+    seq = roof_sequence
+    runs = {}
+    for on in (False, True):
+        loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0],
+                             LocalizerConfig(range_scale=RangeScaleConfig(enabled=on)))
+        ests = [loc.update(f, tm) for f, tm in zip(seq.frames, seq.telemetry, strict=True)]
+        err = _errors(ests, seq)
+        runs[on] = (loc, err)
+        print(f"range_scale {on}: MAE {err.mean():.3f} m, max {err.max():.3f} m, last 10 s {err[-50:].mean():.3f} m, "
+              f"flow scale {loc.flow_scale:.4f}, windows {loc.range_scale.n_windows} "
+              f"(taken {loc.n_range_windows_taken}, broken {loc.range_scale.n_broken})")
+    off, on = runs[False], runs[True]
+    assert off[0].range_scale.n_windows == 0 and on[0].n_range_windows_taken >= 1
+    assert on[0].health()["range_scale_taken"] == on[0].n_range_windows_taken
+    # rendered: MAE 0.125 -> 0.101 m, max 0.211 -> 0.130 m
+    assert on[1].mean() < 0.9 * off[1].mean() and on[1].max() < 0.7 * off[1].max()
+
+
+def test_a_roof_map_far_off_scale_is_rescaled_whole_and_the_rangefinder_refutes_anchors_on_one(small_world):
+    """A flow 10 % off gives the roof's first piece of map its error (no climb to learn it from): the rangefinder's
+    windows rescale the whole piece about where it began, in one correction, and the filter, following it, with
+    it. An anchor on landmarks whose height below the camera the range contradicts is refused."""
+    from seqgen import TelemetryNoise, make_sequence
+
+    from swarmscan.geometry import Pose
+    from swarmscan.perception.localizer import DroneLocalizer, LocalizerConfig
+    from swarmscan.perception.range_scale import RangeScaleConfig
+
+    scn, world, renderer = small_world
+    top = scn.world_config().size_m[2]
+    wp = np.array([(1.0, 2.5, top + 4.0), (11.0, 2.5, top + 4.0)])
+    seq = make_sequence(renderer, scn.camera, wp, np.pi / 2, -np.pi / 2, speed_mps=1.0, fps=scn.frame_rate_hz,
+                        telemetry_hz=scn.sensors.telemetry_rate_hz, noise=TelemetryNoise(flow_scale_error=0.1),
+                        seed=5, range_rays=SceneRays(world))
+    runs = {}
+    for on in (False, True):
+        loc = DroneLocalizer(seq.intrinsics, seq.T_world_cam_true[0],
+                             LocalizerConfig(range_scale=RangeScaleConfig(enabled=on)))
+        ests = [loc.update(f, tm) for f, tm in zip(seq.frames, seq.telemetry, strict=True)]
+        runs[on] = (loc, _errors(ests, seq))
+        print(f"range_scale {on}: MAE {runs[on][1].mean():.3f} m, last 2 s {runs[on][1][-10:].mean():.3f} m, "
+              f"pieces rescaled {loc.n_range_rescales}, correction {loc.flow_filter.total_correction:.4f}")
+    (off, err_off), (on, err_on) = runs[False], runs[True]
+    assert on.n_range_rescales >= 1 and on.health()["range_rescales"] == on.n_range_rescales
+    assert abs(on.flow_filter.total_correction - 1.0) > 0.05  # one large correction, not 2 % steps
+    assert err_on[-10:].mean() < 0.5 * err_off[-10:].mean()
+    # the anchor check: landmarks 4 m below in the map while the range says 4.6 m
+    on._frame_ranges_m = [4.6, 4.61, 4.59]
+    rng = np.random.default_rng(0)
+    below = np.column_stack([rng.uniform(-3, 3, (60, 2)), np.full(60, 6.0)])
+    R_down = Pose.from_yaw_pitch(np.zeros(3), np.pi / 2, -np.pi / 2).R
+    assert on._range_refutes(np.array([0.0, 0.0, 10.0]), below, R_down)
+    assert not on._range_refutes(np.array([0.0, 0.0, 10.6]), below, R_down)

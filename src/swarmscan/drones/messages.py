@@ -25,11 +25,14 @@ class Telemetry:
     attitude_rpy_rad: np.ndarray
     """IMU roll, pitch, yaw of the body (3,), radians; yaw drifts like a magnetometer-less IMU."""
     height_m: float
-    """Height above the ground under the drone (time-of-flight / barometer), metres."""
+    """Barometric height above the take-off ground, metres (it drifts slowly)."""
     velocity_flu_mps: np.ndarray
     """Optical-flow velocity (3,) in the yaw-aligned body frame: x forward, y left, z up; m/s."""
     battery_frac: float
     """Remaining battery, 0..1."""
+    range_down_m: float = float("nan")
+    """Distance to the surface below along the body's down axis (downward time-of-flight sensor), metres; NaN
+    when nothing lies within its range or the drone has none."""
 
 
 @dataclass(frozen=True)

@@ -128,7 +128,8 @@ class StreamWriter:
                                            "attitude_rpy_rad": [float(v) for v in s.attitude_rpy_rad],
                                            "height_m": float(s.height_m),
                                            "velocity_flu_mps": [float(v) for v in s.velocity_flu_mps],
-                                           "battery_frac": float(s.battery_frac)}) + "\n")
+                                           "battery_frac": float(s.battery_frac),
+                                           "range_down_m": float(s.range_down_m)}) + "\n")
             self.n_telemetry += 1
 
     def _flush_chunk(self) -> None:
@@ -247,7 +248,8 @@ class Recording:
             frames = [_FrameMeta(int(r["seq"]), float(r["t_s"]), float(r["gimbal_pitch_rad"]), int(r["chunk"]),
                                  int(r["index"])) for r in _read_jsonl(folder / "frames.jsonl")]
             tel = [Telemetry(d, float(r["t_s"]), np.asarray(r["attitude_rpy_rad"], float), float(r["height_m"]),
-                             np.asarray(r["velocity_flu_mps"], float), float(r["battery_frac"]))
+                             np.asarray(r["velocity_flu_mps"], float), float(r["battery_frac"]),
+                             float(r.get("range_down_m", "nan")))
                    for r in _read_jsonl(folder / "telemetry.jsonl")]
             self._intrinsics[d] = CameraIntrinsics.from_dict(entry["intrinsics"]) if frames else None
         except FileNotFoundError as exc:

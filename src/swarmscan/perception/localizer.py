@@ -23,6 +23,7 @@ hand-placed start pose. How the pieces combine:
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -52,6 +53,7 @@ from swarmscan.perception.landmarks import (
     triangulate,
 )
 from swarmscan.perception.local_ba import KeyframeWindow, LocalBAConfig, adjust_window
+from swarmscan.perception.range_scale import RangeScaleConfig, RangeScaleObserver, map_height_below
 from swarmscan.perception.scale import BaroScaleObserver, HeightScaleConfig, HeightScaleObserver, ScaleConfig
 from swarmscan.perception.vo import VisualOdometry, VOConfig, relative_pose
 
@@ -74,6 +76,8 @@ class LocalizerConfig:
     """Correct the map scale from the barometer (else the bootstrap scale stays)."""
     height_scale: HeightScaleConfig = field(default_factory=HeightScaleConfig)
     """The first facade's map scale from the height climbed since the start (barometer against the map)."""
+    range_scale: RangeScaleConfig = field(default_factory=RangeScaleConfig)
+    """The map's scale over level surfaces seen looking down, from the downward rangefinder (off by default)."""
     pnp_min_points: int = 12
     """Fewer landmarks in view than this: no PnP, the filter coasts on telemetry."""
     pnp_reprojection_px: float = 2.0
@@ -339,6 +343,15 @@ class DroneLocalizer:
         self._frame_height_m: float | None = None
         self._p_start = T_world_cam_start.t.copy()
         self.scale_observer = BaroScaleObserver(self.config.scale)
+        self.range_scale = RangeScaleObserver(self.config.range_scale)
+        """Windows of the rangefinder's height against the map's below the camera (``config.range_scale``)."""
+        self._frame_ranges_m: list[float] = []  # this frame's rangefinder samples as vertical heights, m
+        self.n_range_windows_taken = 0
+        """Confirmed pairs of rangefinder windows the flow/map scale filter took."""
+        self.n_range_rescales = 0
+        """Times a piece of map was rescaled from the rangefinder."""
+        self.n_anchors_refused_by_range = 0
+        """Anchors not taken because the rangefinder said their landmarks' piece of map was off scale."""
         self._kf_pose: Pose | None = None
         self._kf_t_s = -np.inf  # when the keyframe of ``_kf_pose`` was taken
         self.ba_window = KeyframeWindow(self.config.local_ba)
@@ -384,8 +397,11 @@ class DroneLocalizer:
 
     def _apply_telemetry(self, telemetry: list[Telemetry]) -> None:
         yaws, heights = [], []
+        self._frame_ranges_m = []
         for tm in sorted(telemetry, key=lambda m: m.t_s):
             att = np.asarray(tm.attitude_rpy_rad, float)
+            if np.isfinite(tm.range_down_m):  # along the body's down axis: its vertical part
+                self._frame_ranges_m.append(float(tm.range_down_m) * float(np.cos(att[0]) * np.cos(att[1])))
             if self.heading is None:
                 self.heading = YawBiasFilter(wrap_angle(float(att[2]) - self._yaw0), self.config.heading)
                 first_sample = True
@@ -839,14 +855,16 @@ class DroneLocalizer:
                      np.round(shift, 3))
         return T_new
 
-    def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool) -> None:
+    def _scale_about(self, b: float, pivot: np.ndarray, landmarks: np.ndarray, velocity: bool,
+                     move_filter: bool = True) -> None:
         """Scale the metric state by ``b`` about ``pivot``: the landmarks selected by the mask ``landmarks`` (n,),
-        the filter's position (and its velocity if ``velocity``), the keyframe and bootstrap poses; the scale
-        and flow windows in progress are restarted (they straddle the change)."""
+        the filter's position (if ``move_filter``; and its velocity if ``velocity``), the keyframe and bootstrap
+        poses; the scale and flow windows in progress are restarted (they straddle the change)."""
         self.landmarks.scale_about(landmarks, pivot, b)
-        before = self.kf.x[:3].copy()
-        self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
-        self._note_correction(before, "rescale")
+        if move_filter:
+            before = self.kf.x[:3].copy()
+            self.kf.x[:3] = pivot + b * (self.kf.x[:3] - pivot)
+            self._note_correction(before, "rescale")
         if velocity:
             self.kf.x[3:] *= b
         self._move_keyframes(lambda T: Pose(T.R, pivot + b * (T.t - pivot)))
@@ -854,6 +872,7 @@ class DroneLocalizer:
             self._boot = (Pose(self._boot[0].R, pivot + b * (self._boot[0].t - pivot)), self._boot[1])
         self._restart_scale_windows()
         self.scale_observer.rescale_buffer(b, float(pivot[2]))
+        self.range_scale.reset()
 
     def _height_scale_fix(self, T_vis: Pose, pitch_rad: float) -> Pose:
         """Scale the map about the start if the height climbed says so; returns ``T_vis`` in the map afterwards.
@@ -872,6 +891,86 @@ class DroneLocalizer:
         logger.info("map scaled by %.4f about the start from the height climbed (%.1f m; flow scale %.4f)", b, dh,
                     self.flow_filter.flow_scale)
         return self._rescale(b, T_vis)
+
+    def _range_scale_fix(self, T_vis: Pose, pnp_points: np.ndarray, t_s: float) -> Pose:
+        """Looking down on a level surface: the rangefinder's height over the map's below the camera is one frame
+        of a window; two windows that agree observe the scale of the piece of map in view, ungated (a piece begun
+        afresh over a roof can be off by a fifth, far beyond what the filter believes possible), and the filter's
+        correction rescales that piece (:meth:`_rescale_piece`). Returns ``T_vis`` in the map afterwards."""
+        rc = self.config.range_scale
+        ranges = self._frame_ranges_m
+        if not ranges:
+            return T_vis
+        h_map = None
+        if self.range_scale.samples_agree(ranges) and looks_down_within(T_vis.R, rc.max_camera_tilt_deg):
+            h_map = map_height_below(T_vis.t, pnp_points, rc)
+        obs = self.range_scale.add(t_s, float(np.mean(ranges)), len(ranges), h_map)
+        if obs is None:
+            return T_vis
+        self.n_range_windows_taken += 1
+        b = self.flow_filter.absolute_correction(*obs, rc.min_correction, gate=False,
+                                                 since_flow_window_s=self._since_flow_window_s())
+        logger.debug("t=%.1f: rangefinder over the map's height below: %.4f +- %.4f", t_s, *obs)
+        if b is None:
+            return T_vis
+        if abs(math.log(b)) >= rc.piece_correction:
+            return self._rescale_piece(b, T_vis, t_s)
+        # a small correction: the map near the camera (tracked, or made since the windows began), about the camera
+        lm = self.landmarks
+        sel = lm.created_s[:lm.n] >= t_s - 2 * rc.window_s
+        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
+        sel[tracked[tracked < lm.n]] = True
+        self._scale_about(b, T_vis.t, sel, velocity=False, move_filter=False)
+        self.flow_filter.total_correction *= b
+        return T_vis
+
+    def _range_refutes(self, c_world: np.ndarray, landmarks_world: np.ndarray, R_world_cam: np.ndarray) -> bool:
+        """True if the rangefinder says the landmarks below ``c_world`` (an anchor's, re-found on an older piece of
+        map) are not at the height below the camera their map gives: that piece is off scale (pieces of the paper
+        flight's roof map were 10-26 % off), and an anchor on it would pull the pose onto it."""
+        rc = self.config.range_scale
+        ranges = self._frame_ranges_m
+        if not (rc.enabled and rc.anchor_max_mismatch > 0 and ranges and self.range_scale.samples_agree(ranges)
+                and looks_down_within(R_world_cam, rc.max_camera_tilt_deg)):
+            return False
+        h_map = map_height_below(c_world, landmarks_world, rc, rc.anchor_cone_deg)
+        return h_map is not None and abs(float(np.mean(ranges)) / h_map - 1.0) > rc.anchor_max_mismatch
+
+    def _rescale_piece(self, b: float, T_vis: Pose, t_s: float) -> Pose:
+        """Scale the piece of map being tracked by ``b`` about where it was begun (the camera centre its oldest
+        landmarks were triangulated from); returns ``T_vis`` in it afterwards.
+
+        A piece begun during a gap takes its place from the pose then and its scale from the first keyframes'
+        triangulation, and keeps both as it grows on its own PnP, so it agrees with the world about where it began.
+        If the filter was following the piece (its last PnP taken) it moves with it. If it was flying on the flow,
+        refusing the piece's PnP — as over the paper flight's roof, on pieces a fifth too small — the piece, now
+        to scale, is also moved under the filter's position: the filter is then the better of the two (the flow's
+        drift since the piece began, against a wrong scale's error), and its PnP, consistent again, is taken."""
+        lm = self.landmarks
+        n = lm.n
+        created = lm.created_s[:n]
+        sel = created >= self._piece_t_s
+        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
+        sel[tracked[tracked < n]] = True
+        if not sel.any():
+            return None
+        first = sel & (created <= float(np.min(created[sel])) + 1e-6)
+        pivot = lm.ray_origin[:n][first].mean(axis=0)
+        following = self._pnp_refused_since_s is None
+        self._scale_about(b, pivot, sel, velocity=False, move_filter=following)
+        self.flow_filter.total_correction *= b
+        self.n_range_rescales += 1
+        c_new = pivot + b * (T_vis.t - pivot)
+        shift = np.zeros(3) if following else self.kf.position - c_new
+        if np.any(shift):
+            delta = Pose(np.eye(3), shift)
+            lm.move(np.flatnonzero(sel), delta)
+            self._move_keyframes(lambda T: delta @ T)
+            self._pnp_refused_since_s = None
+        logger.info("t=%.1f: piece of map since t=%.1f (%d landmarks) scaled by %.4f about %s from the rangefinder"
+                    "%s", t_s, float(np.min(created[sel])), int(np.count_nonzero(sel)), b, np.round(pivot, 2),
+                    f", moved {np.round(shift, 2)} m under the filter" if np.any(shift) else "")
+        return Pose(T_vis.R, c_new + shift)
 
     def observe_map_scale(self, ratio: float, rel_std: float, pivot_world: np.ndarray,
                           max_deviation: float = 0.15, since_s: float | None = None) -> float | None:
@@ -1065,6 +1164,7 @@ class DroneLocalizer:
         status = "init" if first else ("lost" if step.lost else "vo")
         n_inl = 0
         T_vis: Pose | None = None  # the purely visual pose (PnP), used to triangulate: it keeps the map's scale
+        pnp_points = np.zeros((0, 3))  # the landmarks PnP placed it on (world)
         # 1. PnP on the tracked landmarks
         has_lm = tracks.landmark >= 0
         looking_down = c.pnp_off_within_nadir_deg > 0 and looks_down_within(R_pred, c.pnp_off_within_nadir_deg)
@@ -1080,6 +1180,7 @@ class DroneLocalizer:
                 c_w = self._translation_given_rotation(R_wc, obj_in, tracks.px[sel[inl]].astype(float), c_w)
                 c_w = self._fuse_pnp(R_wc, c_w, c.pnp_position_std_m)
                 T_vis = Pose(R_wc, c_w)
+                pnp_points = obj_in
                 if step.is_keyframe:
                     turn = self._wall_fix(obj_in, float(frame.gimbal_pitch_rad), frame.t_s)
                     if turn is not None:
@@ -1113,6 +1214,8 @@ class DroneLocalizer:
         if T_vis is not None and c.use_baro_scale and self._frame_height_m is not None \
                 and self._height_offset0_m is not None:
             T_vis = self._height_scale_fix(T_vis, float(frame.gimbal_pitch_rad))
+        if T_vis is not None and c.range_scale.enabled:
+            T_vis = self._range_scale_fix(T_vis, pnp_points, frame.t_s)
         if step.is_keyframe and not first:
             turn = self._line_fix(gray, frame.t_s)
             if turn is not None and T_vis is not None:
@@ -1133,7 +1236,10 @@ class DroneLocalizer:
                 if ok:
                     c_w = self._translation_given_rotation(self._fused_rotation(R_wc, R_pred, 0.0),
                                                            self.landmarks.xyz[found_ids[inl]], found_px[inl], c_w)
-                    shift = self._fuse_anchor(c_w)
+                    if self._range_refutes(c_w, self.landmarks.xyz[found_ids[inl]], R_wc):
+                        self.n_anchors_refused_by_range += 1
+                    else:
+                        shift = self._fuse_anchor(c_w)
                 if shift is not None:
                     self._anchor_yaw(R_wc)
                     T_young = T_vis if T_vis is not None else T  # this keyframe's pose in the younger map
@@ -1249,6 +1355,10 @@ class DroneLocalizer:
             "flow_scale": float(self.flow_scale),
             "flow_scale_std": float(np.exp(np.sqrt(self.flow_filter.P[0, 0])) - 1.0),
             "flow_scale_fixes": int(self.flow_filter.n_flow_fixes),
+            "range_scale_windows": int(self.range_scale.n_windows),
+            "range_scale_taken": int(self.n_range_windows_taken),
+            "range_rescales": int(self.n_range_rescales),
+            "anchors_refused_by_range": int(self.n_anchors_refused_by_range),
             "landmarks": int(self.landmarks.n),
             "landmarks_retriangulated": int(self.n_retriangulated),
             "window_adjustments": int(self.ba_window.n_adjustments),

@@ -44,6 +44,7 @@ from swarmscan.geometry import wrap_angle
 from swarmscan.sim.battery import Battery
 from swarmscan.sim.clock import SimClock, Ticker, WallPacer
 from swarmscan.sim.dynamics import DroneState, MultirotorModel, Rz
+from swarmscan.sim.rangefinder import DownwardRangefinder, SceneRays
 from swarmscan.sim.scenario import Scenario
 from swarmscan.sim.sensors import FrameCamera, TelemetrySensor
 from swarmscan.sim.truth import SimTruth
@@ -137,6 +138,7 @@ class SimFleet:
         effects = dict(scenario.camera_model) if camera_effects else None
         intrinsics = scenario.camera
         p = scenario.placement
+        rays = SceneRays(world) if world is not None and scenario.sensors.range_max_m > 0 else None
         for idx, did in enumerate(sorted(start_poses)):
             pos, yaw = start_poses[did]
             pos = np.asarray(pos, dtype=float).reshape(3)
@@ -152,7 +154,9 @@ class SimFleet:
                 model=MultirotorModel(scenario.drone.dynamics, rngs[1], self.ground_z_m),
                 wind=Wind(scenario.wind, rngs[2]),
                 battery=Battery(scenario.drone.battery),
-                sensor=TelemetrySensor(did, scenario.sensors, rngs[3], yaw_offset_rad=wrap_angle(yaw - true_yaw)),
+                sensor=TelemetrySensor(did, scenario.sensors, rngs[3], yaw_offset_rad=wrap_angle(yaw - true_yaw),
+                                       rangefinder=DownwardRangefinder(rays, self.ground_z_m, scenario.sensors,
+                                                                       np.random.default_rng([scenario.seed, idx, 5]))),
                 camera=FrameCamera(did, renderer, intrinsics, rngs[4], effects, scenario.sensors.gimbal_noise_deg),
                 planned_start=(pos.copy(), float(yaw)),
             )

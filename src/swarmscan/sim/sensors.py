@@ -10,6 +10,8 @@ Each error has the structure a real sensor has, so the estimators face the real 
 * Optical-flow velocity in the yaw-aligned body frame (FLU): a per-drone scale error plus white noise;
   the vertical component comes from the barometer and is noisier.
 * Battery: quantised to whole percent, as a Tello reports it.
+* Range to the surface below: a downward time-of-flight sensor (:mod:`swarmscan.sim.rangefinder`), within its
+  range only.
 
 The camera is rendered at the *true* camera pose, then the camera model's effects are applied; the
 resulting :class:`~swarmscan.drones.messages.CameraFrame` carries no pose.
@@ -26,6 +28,7 @@ from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.errors import ConfigError
 from swarmscan.geometry import CameraIntrinsics, Pose, wrap_angle
 from swarmscan.sim.dynamics import DroneState, Rz
+from swarmscan.sim.rangefinder import DownwardRangefinder
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +63,17 @@ class SensorNoiseConfig:
     """Resolution of the reported battery fraction (0.01 = whole percent); 0 reports it exactly."""
     gimbal_noise_deg: float = 0.1
     """White noise of the gimbal pitch the drone reports with each frame, degrees."""
+    range_max_m: float = 10.0
+    """Farthest surface the downward time-of-flight rangefinder reports, metres (the Tello's vision positioning
+    works to 10 m); 0: no rangefinder."""
+    range_min_m: float = 0.1
+    """Nearest surface it reports, metres."""
+    range_offset_m: float = 0.02
+    """Standard deviation of each unit's constant range error (drawn once), metres."""
+    range_noise_m: float = 0.02
+    """White noise of the range at zero distance, metres ..."""
+    range_noise_frac: float = 0.01
+    """... plus this fraction of the range (less light returns from farther)."""
 
     def __post_init__(self) -> None:
         if not self.telemetry_rate_hz > 0:
@@ -68,7 +82,8 @@ class SensorNoiseConfig:
             raise ConfigError(f"height_drift_tau_s {self.height_drift_tau_s} must be positive")
         for name in ("attitude_noise_deg", "attitude_bias_deg", "yaw_drift_rate_dps", "yaw_random_walk_deg_rt_s",
                      "height_noise_m", "height_drift_m", "flow_noise_mps", "flow_scale_error",
-                     "vertical_speed_noise_mps", "battery_quantum", "gimbal_noise_deg"):
+                     "vertical_speed_noise_mps", "battery_quantum", "gimbal_noise_deg", "range_max_m", "range_min_m",
+                     "range_offset_m", "range_noise_m", "range_noise_frac"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"sensor noise {name} = {getattr(self, name)} must be >= 0")
 
@@ -78,16 +93,18 @@ class SensorNoiseConfig:
         return SensorNoiseConfig(attitude_noise_deg=0, attitude_bias_deg=0, yaw_drift_rate_dps=0,
                                  yaw_random_walk_deg_rt_s=0, height_noise_m=0, height_drift_m=0, flow_noise_mps=0,
                                  flow_scale_error=0, vertical_speed_noise_mps=0, battery_quantum=0,
-                                 gimbal_noise_deg=0)
+                                 gimbal_noise_deg=0, range_offset_m=0, range_noise_m=0, range_noise_frac=0)
 
 
 class TelemetrySensor:
     """Telemetry of one drone: call :meth:`step` every physics step and :meth:`sample` at the telemetry rate."""
 
     def __init__(self, drone_id: str, config: SensorNoiseConfig, rng: np.random.Generator,
-                 yaw_offset_rad: float = 0.0):
-        """``yaw_offset_rad``: reported minus true heading at start (the IMU is told the planned heading)."""
+                 yaw_offset_rad: float = 0.0, rangefinder: DownwardRangefinder | None = None):
+        """``yaw_offset_rad``: reported minus true heading at start (the IMU is told the planned heading);
+        ``rangefinder``: the downward ToF (None: the drone has none, its range is reported as NaN)."""
         self.drone_id = drone_id
+        self.rangefinder = rangefinder
         self.config = config
         self._rng = rng
         c = config
@@ -126,8 +143,10 @@ class TelemetrySensor:
         v_meas[2] = v_flu[2] + c.vertical_speed_noise_mps * rng.standard_normal()
         q = c.battery_quantum
         batt = float(np.floor(battery_frac / q + 1e-9) * q) if q > 0 else float(battery_frac)
+        range_m = float("nan") if self.rangefinder is None else self.rangefinder.measure(s)
         return Telemetry(drone_id=self.drone_id, t_s=float(t_s), attitude_rpy_rad=np.array([roll, pitch, yaw]),
-                         height_m=height, velocity_flu_mps=v_meas, battery_frac=min(1.0, max(0.0, batt)))
+                         height_m=height, velocity_flu_mps=v_meas, battery_frac=min(1.0, max(0.0, batt)),
+                         range_down_m=range_m)
 
 
 class FrameCamera:
