@@ -570,7 +570,7 @@ def test_a_roof_map_far_off_scale_is_rescaled_whole_and_the_rangefinder_refutes_
         runs[on] = (loc, _errors(ests, seq))
         print(f"range_scale {on}: MAE {runs[on][1].mean():.3f} m, last 2 s {runs[on][1][-10:].mean():.3f} m, "
               f"pieces rescaled {loc.n_range_rescales}, correction {loc.flow_filter.total_correction:.4f}")
-    (off, err_off), (on, err_on) = runs[False], runs[True]
+    err_off, (on, err_on) = runs[False][1], runs[True]
     assert on.n_range_rescales >= 1 and on.health()["range_rescales"] == on.n_range_rescales
     assert abs(on.flow_filter.total_correction - 1.0) > 0.05  # one large correction, not 2 % steps
     assert err_on[-10:].mean() < 0.5 * err_off[-10:].mean()

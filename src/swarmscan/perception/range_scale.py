@@ -7,11 +7,17 @@ surface in view is a length the map holds (the camera's PnP centre above its lan
 time-of-flight sensor measures it in metres, with no drift: their ratio is the scale of the piece of map in
 view, at every frame, wherever the drone is over a flat surface within the sensor's range.
 
-Each window of frames gives one observation ``true / map length`` with its relative error, as a climb does, for
-the flow/map scale filter (:meth:`swarmscan.perception.flow_scale.FlowMapScaleFilter.observe_baro_window`). A
-frame counts only where the landmarks below form one level surface (their heights below the camera agree) and the
-range agrees with them within the window (no roof unit, parapet or edge under the sensor). The sensor's constant
-offset (~2 cm) does not average out; it is in each window's error as its part of the height.
+Two windows of frames that agree give one observation ``true / map length`` with its relative error, like a
+climb's, for the flow/map scale filter, taken ungated
+(:meth:`swarmscan.perception.flow_scale.FlowMapScaleFilter.absolute_correction`): on the paper flight the roof's
+pieces of map came out 10-26 % small, far beyond what the filter believes possible. A frame counts only where the
+landmarks below form one level surface (their heights below the camera agree) and the range agrees with them
+within the window (no roof unit, parapet or edge under the sensor). The sensor's constant offset (~2 cm) does not
+average out; it is in each window's error as its part of the height.
+
+Off by default (``LocalizerConfig.range_scale``): it puts the roof's maps to scale and their PnP is then taken,
+but on twelve ``paper-targets`` seeds the flights were no better (mean MAE 0.291 -> 0.300 m; docs/localization.md,
+"The downward rangefinder over the roof").
 """
 
 from __future__ import annotations
@@ -84,9 +90,9 @@ class RangeScaleConfig:
     """Relative error of a window's map height beyond its landmarks' spread (PnP centre, triangulation)."""
 
     def __post_init__(self) -> None:
-        if not 0 < self.max_camera_tilt_deg <= 90 or not 0 < self.cone_deg <= 90 or not 0 < self.anchor_cone_deg < 90:
-            raise ConfigError(f"range_scale max_camera_tilt_deg ({self.max_camera_tilt_deg}) and cone_deg "
-                              f"({self.cone_deg}) must be in (0, 90]")
+        if not 0 < self.max_camera_tilt_deg <= 90 or not 0 < self.cone_deg < 90 or not 0 < self.anchor_cone_deg < 90:
+            raise ConfigError(f"range_scale max_camera_tilt_deg ({self.max_camera_tilt_deg}) must be in (0, 90], "
+                              f"cone_deg ({self.cone_deg}) and anchor_cone_deg ({self.anchor_cone_deg}) in (0, 90)")
         if self.min_points < 3 or self.min_frames < 1 or not self.window_s > 0:
             raise ConfigError(f"range_scale min_points ({self.min_points}) must be >= 3, min_frames "
                               f"({self.min_frames}) >= 1 and window_s ({self.window_s}) > 0")
