@@ -916,11 +916,8 @@ class DroneLocalizer:
         if abs(math.log(b)) >= rc.piece_correction:
             return self._rescale_piece(b, T_vis, t_s)
         # a small correction: the map near the camera (tracked, or made since the windows began), about the camera
-        lm = self.landmarks
-        sel = lm.created_s[:lm.n] >= t_s - 2 * rc.window_s
-        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
-        sel[tracked[tracked < lm.n]] = True
-        self._scale_about(b, T_vis.t, sel, velocity=False, move_filter=False)
+        self._scale_about(b, T_vis.t, self._tracked_or_since(t_s - 2 * rc.window_s), velocity=False,
+                          move_filter=False)
         self.flow_filter.total_correction *= b
         return T_vis
 
@@ -949,11 +946,9 @@ class DroneLocalizer:
         lm = self.landmarks
         n = lm.n
         created = lm.created_s[:n]
-        sel = created >= self._piece_t_s
-        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
-        sel[tracked[tracked < n]] = True
+        sel = self._tracked_or_since(self._piece_t_s)
         if not sel.any():
-            return None
+            return T_vis
         first = sel & (created <= float(np.min(created[sel])) + 1e-6)
         pivot = lm.ray_origin[:n][first].mean(axis=0)
         following = self._pnp_refused_since_s is None
@@ -990,10 +985,7 @@ class DroneLocalizer:
                                                  since_flow_window_s=self._since_flow_window_s())
         if b is None:
             return None
-        lm = self.landmarks
-        sel = lm.created_s[:lm.n] >= (self._piece_t_s if since_s is None else max(self._piece_t_s, since_s))
-        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
-        sel[tracked[tracked < lm.n]] = True
+        sel = self._tracked_or_since(self._piece_t_s if since_s is None else max(self._piece_t_s, since_s))
         self._scale_about(b, np.asarray(pivot_world, float).reshape(3), sel, velocity=False)
         logger.info("map scaled by %.4f about the camera from an outside measurement (%.4f +- %.3f; flow scale %.4f)",
                     b, ratio, rel_std, self.flow_filter.flow_scale)
@@ -1037,6 +1029,14 @@ class DroneLocalizer:
         self._scale_about(b, self._p_start, np.ones(self.landmarks.n, bool), velocity=False)
         return Pose(T_vis.R, self._p_start + b * (T_vis.t - self._p_start))
 
+    def _tracked_or_since(self, t_s: float) -> np.ndarray:
+        """Mask (n,) of the landmarks tracked now or created at ``t_s`` or later: the map in view and near it."""
+        lm = self.landmarks
+        sel = lm.created_s[:lm.n] >= t_s
+        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
+        sel[tracked[tracked < lm.n]] = True
+        return sel
+
     def _rescale_local(self, b: float, pivot: np.ndarray, t_since_s: float) -> None:
         """Scale the part of the map being tracked by ``b`` about ``pivot`` (a camera centre ``t_since_s`` ago).
 
@@ -1045,12 +1045,7 @@ class DroneLocalizer:
         the filter's state and the keyframe pose are scaled together, so PnP on them agrees with the corrected
         pose at once and the next triangulations extend the map at the corrected scale.
         """
-        lm = self.landmarks
-        n = lm.n
-        sel = np.zeros(n, bool)
-        tracked = self.vo.tracks.landmark[self.vo.tracks.landmark >= 0]
-        sel[tracked[tracked < n]] = True
-        sel |= lm.created_s[:n] >= t_since_s
+        sel = self._tracked_or_since(t_since_s)
         self._scale_about(b, pivot, sel, velocity=True)
         self.flow_filter.map_rescaled(b)
         self.flow_filter.total_correction *= b

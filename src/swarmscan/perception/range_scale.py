@@ -123,7 +123,8 @@ def map_height_below(c_world: np.ndarray, landmarks_world: np.ndarray, config: R
 
 
 class RangeScaleObserver:
-    """Collects (rangefinder height, map height) per frame into windows; each closed window is one observation."""
+    """Collects (rangefinder height, map height) per frame into windows; two consecutive windows that agree are one
+    observation."""
 
     def __init__(self, config: RangeScaleConfig) -> None:
         self.config = config
