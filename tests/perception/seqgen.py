@@ -13,6 +13,9 @@ import numpy as np
 
 from swarmscan.drones.messages import CameraFrame, Telemetry
 from swarmscan.geometry import CameraIntrinsics, Pose
+from swarmscan.sim.dynamics import DroneState
+from swarmscan.sim.rangefinder import DownwardRangefinder
+from swarmscan.sim.sensors import SensorNoiseConfig
 
 
 @dataclass(frozen=True)
@@ -105,8 +108,10 @@ def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
     vel = np.gradient(pos, t_all, axis=0)
     scale = 1.0 + noise.flow_scale_error * (1.0 if rng.random() < 0.5 else -1.0)
     drift_phase = rng.uniform(0, 2 * np.pi)
-    range_rng = np.random.default_rng([seed, 1])  # its own stream: the other telemetry stays as it was
-    range_offset = noise.range_offset_m * range_rng.standard_normal()
+    rangefinder = None if range_rays is None else DownwardRangefinder(  # its own stream: the rest stays as it was
+        range_rays, 0.0, SensorNoiseConfig(range_max_m=range_max_m, range_offset_m=noise.range_offset_m,
+                                           range_noise_m=noise.range_noise_m, range_noise_frac=0.01),
+        np.random.default_rng([seed, 1]))
     pending: list[Telemetry] = []
     i_tm = 0
     for k, t in enumerate(t_fr):
@@ -123,11 +128,7 @@ def iter_sequence(renderer, intrinsics: CameraIntrinsics, waypoints: np.ndarray,
             att += np.radians(noise.attitude_noise_deg) * rng.standard_normal(3)
             h = pos[j, 2] + noise.height_noise_m * rng.standard_normal() \
                 + noise.height_drift_m * np.sin(2 * np.pi * tt / 60.0 + drift_phase)
-            rng_m = float("nan")
-            if range_rays is not None:
-                true_m = range_rays.first_hit_m(pos[j], np.array([0.0, 0.0, -1.0]))
-                if 0.1 <= true_m <= range_max_m:
-                    rng_m = true_m + range_offset + (noise.range_noise_m + 0.01 * true_m) * range_rng.standard_normal()
+            rng_m = float("nan") if rangefinder is None else rangefinder.measure(DroneState(pos[j], float(yaw[j])))
             pending.append(Telemetry(drone_id, float(tt), att, float(h), v_meas, 1.0, rng_m))
             i_tm += 1
         j = int(np.searchsorted(t_all, t - 1e-9))

@@ -1,7 +1,5 @@
 """The downward time-of-flight rangefinder: it sees the surface below as the world has it, within its range."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -71,7 +69,7 @@ def test_noise_and_offset_match_the_config_and_use_their_own_stream(world):
                               rangefinder=DownwardRangefinder(rays, 0.0, cfg, np.random.default_rng(9))).sample(
         0.0, s, 1.0)
     assert np.isnan(plain.range_down_m) and np.isfinite(with_rf.range_down_m)
-    assert dataclasses.replace(with_rf, range_down_m=plain.range_down_m).height_m == plain.height_m
+    assert with_rf.height_m == plain.height_m
     assert np.array_equal(with_rf.velocity_flu_mps, plain.velocity_flu_mps)
 
 

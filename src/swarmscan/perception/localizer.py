@@ -901,9 +901,8 @@ class DroneLocalizer:
         ranges = self._frame_ranges_m
         if not ranges:
             return T_vis
-        h_map = None
-        if self.range_scale.samples_agree(ranges) and looks_down_within(T_vis.R, rc.max_camera_tilt_deg):
-            h_map = map_height_below(T_vis.t, pnp_points, rc)
+        h_range = self._range_height_looking_down(T_vis.R)
+        h_map = None if h_range is None else map_height_below(T_vis.t, pnp_points, rc)
         obs = self.range_scale.add(t_s, float(np.mean(ranges)), len(ranges), h_map)
         if obs is None:
             return T_vis
@@ -926,12 +925,20 @@ class DroneLocalizer:
         map) are not at the height below the camera their map gives: that piece is off scale (pieces of the paper
         flight's roof map were 10-26 % off), and an anchor on it would pull the pose onto it."""
         rc = self.config.range_scale
-        ranges = self._frame_ranges_m
-        if not (rc.enabled and rc.anchor_max_mismatch > 0 and ranges and self.range_scale.samples_agree(ranges)
-                and looks_down_within(R_world_cam, rc.max_camera_tilt_deg)):
+        h_range = self._range_height_looking_down(R_world_cam) if rc.enabled and rc.anchor_max_mismatch > 0 else None
+        if h_range is None:
             return False
         h_map = map_height_below(c_world, landmarks_world, rc, rc.anchor_cone_deg)
-        return h_map is not None and abs(float(np.mean(ranges)) / h_map - 1.0) > rc.anchor_max_mismatch
+        return h_map is not None and abs(h_range / h_map - 1.0) > rc.anchor_max_mismatch
+
+    def _range_height_looking_down(self, R_world_cam: np.ndarray) -> float | None:
+        """This frame's rangefinder height (its samples' mean, m) if the camera looks down and the samples lie on
+        one surface; else None."""
+        ranges = self._frame_ranges_m
+        if not ranges or not self.range_scale.samples_agree(ranges) \
+                or not looks_down_within(R_world_cam, self.config.range_scale.max_camera_tilt_deg):
+            return None
+        return float(np.mean(ranges))
 
     def _rescale_piece(self, b: float, T_vis: Pose, t_s: float) -> Pose:
         """Scale the piece of map being tracked by ``b`` about where it was begun (the camera centre its oldest

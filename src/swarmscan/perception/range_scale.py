@@ -130,7 +130,7 @@ class RangeScaleObserver:
         self.config = config
         self._frames: list[tuple[float, float, float, int]] = []  # (t, range height m, map height, n samples)
         self.n_windows = 0
-        """Windows closed (observations made)."""
+        """Windows closed (each pair that agrees is one observation)."""
         self.n_broken = 0
         """Windows ended early by a frame that did not fit (an edge, a unit under the sensor)."""
         self.n_unconfirmed = 0

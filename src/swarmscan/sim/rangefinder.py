@@ -43,7 +43,7 @@ class SceneRays:
 
     def first_hit_m(self, origin: np.ndarray, direction: np.ndarray) -> float:
         """Distance from ``origin`` (3,) along the unit ``direction`` (3,) to the nearest surface; inf if none."""
-        locations, index_ray, _ = self._intersector.intersects_location(origin[None], direction[None],
+        locations, _, _ = self._intersector.intersects_location(origin[None], direction[None],
                                                                         multiple_hits=False)
         if len(locations) == 0:
             return float("inf")
